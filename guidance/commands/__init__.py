@@ -1,0 +1,1 @@
+"""Subcommands of the `guidance` command line, one module each."""

@@ -1,0 +1,1 @@
+"""A kinematic ArduSub-like MAVLink vehicle for tests, demos and rehearsals."""
