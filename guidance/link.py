@@ -240,8 +240,8 @@ class TcpServerTransport:
         try:
             while data := await reader.read(_READ_SIZE):
                 self._queue.put(data)
-        except OSError:
-            pass
+        except (OSError, asyncio.CancelledError):
+            pass  # a client gone, or the loop shutting down: the server serves on
         finally:
             self._clients.discard(writer)
             writer.close()

@@ -1,0 +1,94 @@
+"""The vehicle's pose from ArduSub's LOCAL_POSITION_NED and ATTITUDE, checked before use.
+
+Pure code: the service feeds it message fields with the autopilot's `time_boot_ms`; it
+returns a `PoseSample` for every new position, or says why the input cannot be flown on
+(NaN, infinite, absurdly far, time going backwards). A jump back in time of more than
+`reboot_backstep_s` means the autopilot restarted; smaller steps back are reordered UDP
+packets and are dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from guidance.types import Pose
+
+
+class PoseProblem(Enum):
+    NOT_FINITE = "pose has a NaN or infinite value"
+    OUT_OF_RANGE = "pose is absurdly far from the EKF origin"
+    STALE_ORDER = "pose older than the previous one (reordered packet), dropped"
+    NO_ATTITUDE = "no ATTITUDE received yet"
+    REBOOT = "autopilot time went backwards: autopilot restarted"
+
+
+@dataclass(frozen=True, slots=True)
+class PoseSample:
+    """A pose the controller may use: `t_s` is autopilot time (time_boot_ms / 1000)."""
+
+    t_s: float
+    pose: Pose
+    down_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class PoseRejected:
+    """Why the latest input gave no usable pose."""
+
+    problem: PoseProblem
+    detail: str
+
+
+class PoseAssembler:
+    """Combines LOCAL_POSITION_NED (position) with the latest ATTITUDE (yaw)."""
+
+    def __init__(self, max_range_m: float, reboot_backstep_s: float = 1.0) -> None:
+        self._max_range_m = max_range_m
+        self._reboot_backstep_s = reboot_backstep_s
+        self._yaw_rad: float | None = None
+        self._last_position_t_s: float | None = None
+        self._last_attitude_t_s: float | None = None
+
+    def reset(self) -> None:
+        """Forget everything (after an autopilot restart)."""
+        self._yaw_rad = None
+        self._last_position_t_s = None
+        self._last_attitude_t_s = None
+
+    def _went_back(self, previous: float | None, t_s: float) -> PoseRejected | None:
+        if previous is None or t_s >= previous:
+            return None
+        if previous - t_s > self._reboot_backstep_s:
+            return PoseRejected(PoseProblem.REBOOT, f"time {previous:.3f} s -> {t_s:.3f} s")
+        return PoseRejected(PoseProblem.STALE_ORDER, f"{t_s:.3f} s after {previous:.3f} s")
+
+    def attitude(self, time_boot_ms: int, yaw_rad: float) -> PoseRejected | None:
+        """Take an ATTITUDE message; returns a problem or None."""
+        t_s = time_boot_ms / 1000.0
+        if (back := self._went_back(self._last_attitude_t_s, t_s)) is not None:
+            return back
+        if not math.isfinite(yaw_rad):
+            return PoseRejected(PoseProblem.NOT_FINITE, f"yaw {yaw_rad}")
+        self._last_attitude_t_s = t_s
+        self._yaw_rad = yaw_rad
+        return None
+
+    def position(
+        self, time_boot_ms: int, x_m: float, y_m: float, z_m: float
+    ) -> PoseSample | PoseRejected:
+        """Take a LOCAL_POSITION_NED message; returns the pose or why there is none."""
+        t_s = time_boot_ms / 1000.0
+        if (back := self._went_back(self._last_position_t_s, t_s)) is not None:
+            return back
+        if not (math.isfinite(x_m) and math.isfinite(y_m) and math.isfinite(z_m)):
+            return PoseRejected(PoseProblem.NOT_FINITE, f"x {x_m}, y {y_m}, z {z_m}")
+        if math.hypot(x_m, y_m) > self._max_range_m or abs(z_m) > self._max_range_m:
+            return PoseRejected(
+                PoseProblem.OUT_OF_RANGE, f"({x_m:.1f}, {y_m:.1f}) beyond {self._max_range_m} m"
+            )
+        self._last_position_t_s = t_s
+        if self._yaw_rad is None:
+            return PoseRejected(PoseProblem.NO_ATTITUDE, "waiting for ATTITUDE")
+        return PoseSample(t_s, Pose(x_m, y_m, self._yaw_rad), z_m)

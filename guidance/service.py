@@ -1,0 +1,714 @@
+"""The guidance service: mission and pose in over MAVLink, surge / yaw-rate setpoints out.
+
+One asyncio task reads the link and dispatches every message; a new setpoint is computed in
+that task on every new LOCAL_POSITION_NED (event-driven, so the pose-to-setpoint latency is
+one controller step), and a timer re-sends the current setpoint whenever the stream would
+otherwise pause longer than the minimum-rate period. Faults (stale or absurd pose, lost
+autopilot) are detected by timers and command zero surge and zero yaw rate at once.
+
+The algorithms (controller, path, pose checks, engagement rules, mission conversion) are pure
+modules; this module only wires them to the link, the clock and the telemetry.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from guidance import ardusub
+from guidance.config import ServiceConfig
+from guidance.controllers import Controller, make_controller
+from guidance.engagement import ENGAGED_STATES, Inputs, State, next_state
+from guidance.geodesy import GeoPoint, NedPoint, ned_to_geo
+from guidance.limits import RateLimiter, saturate
+from guidance.link import Link, LinkClosedError, MavMessage, open_link
+from guidance.mission import Mission, MissionError, MissionItem, MissionWatcher, mission_from_items
+from guidance.mission_protocol import MissionClient
+from guidance.path import ReferencePath
+from guidance.pose_input import PoseAssembler, PoseProblem, PoseRejected, PoseSample
+from guidance.sdnotify import Notifier, WatchdogPolicy
+from guidance.telemetry import Telemetry
+from guidance.types import ZERO_COMMAND, Command
+
+log = logging.getLogger("guidance.service")
+
+_SUPERVISE_PERIOD_S = 0.1
+_STREAM_STALE_S = 2.0
+_REQUEST_RETRY_S = 1.0
+_MIN_PREPEND_M = 0.01
+
+
+@dataclass
+class Counters:
+    """What the service has seen and done; published in telemetry, read by tests."""
+
+    setpoints_sent: int = 0
+    poses_used: int = 0
+    poses_rejected: int = 0
+    foreign_messages: int = 0
+    mission_downloads: int = 0
+    missions_rejected: int = 0
+    reconnects: int = 0
+    reboots: int = 0
+
+
+@dataclass
+class _PathBase:
+    """How the flown path maps onto the mission: path point 0 is mission waypoint `first`
+    unless the vehicle's position was prepended."""
+
+    first: int
+    prepended: bool
+
+
+class GuidanceService:
+    """The daemon. `await run(stop)` flies until `stop` is set, then commands zero and exits."""
+
+    def __init__(
+        self,
+        config: ServiceConfig,
+        telemetry: Telemetry | None = None,
+        notifier: Notifier | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.config = config
+        self.telemetry = telemetry
+        self.notifier = notifier if notifier is not None else Notifier.from_environment()
+        self.watchdog = WatchdogPolicy(self.notifier.watchdog_interval_s())
+        self.clock = clock
+        self.counters = Counters()
+        self.state = State.WAITING_FOR_AUTOPILOT
+        self.fault_reason = ""
+        self.controller: Controller = make_controller(
+            config.controller.name, config.controller.gains, config.limits
+        )
+        self._limiter = RateLimiter(config.limits)
+        self._assembler = PoseAssembler(config.loop.max_pose_range_m)
+        self._period_s = 1.0 / config.loop.setpoint_rate_hz
+        self._start_wall = clock()
+        # Autopilot
+        self.link: Link | None = None
+        self.target: tuple[int, int] | None = None
+        self._last_heartbeat_wall = -math.inf
+        self.mode: int | None = None
+        self.armed = False
+        self.origin: GeoPoint | None = None
+        self._last_request_wall = -math.inf
+        # Mission
+        self.mission: Mission | None = None
+        self._pending_items: list[MissionItem] | None = None
+        self._mission_client: MissionClient | None = None
+        self._watcher: MissionWatcher | None = None
+        self._mission_trigger = asyncio.Event()
+        self._progress = 0
+        self._path_base = _PathBase(0, False)
+        self._mission_complete = False
+        self._finished_since_t_s: float | None = None
+        self._hold_point: NedPoint | None = None
+        # Pose and commands
+        self.last_pose: PoseSample | None = None
+        self._last_pose_wall = -math.inf
+        self._pose_ok = False
+        self._last_step_t_s: float | None = None
+        self.last_command = ZERO_COMMAND
+        self._last_send_wall = -math.inf
+        self._resend_timer: asyncio.TimerHandle | None = None
+        self._pose_timer: asyncio.TimerHandle | None = None
+        self._tasks: list[asyncio.Task[None]] = []
+
+    # ------------------------------------------------------------------ life cycle
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Fly until `stop` is set; then send zero setpoints and close everything."""
+        log.info(
+            "starting: controller %s (%s), U %.2f m/s, link %s",
+            self.config.controller.name,
+            self.config.controller.preset,
+            self.config.controller.speed_m_s,
+            self.config.autopilot.link,
+        )
+        self._event("state", f"service started, {self.state}", state=str(self.state))
+        self._tasks = [
+            asyncio.create_task(self._link_task(), name="link"),
+            asyncio.create_task(self._supervise_task(), name="supervise"),
+            asyncio.create_task(self._heartbeat_task(), name="heartbeat"),
+            asyncio.create_task(self._mission_task(), name="mission"),
+            asyncio.create_task(self._watchdog_task(), name="watchdog"),
+        ]
+        self.notifier.ready()
+        self.notifier.status(str(self.state))
+        try:
+            await stop.wait()
+        finally:
+            await self._shutdown()
+
+    async def _shutdown(self) -> None:
+        self.notifier.stopping()
+        was_engaged = self.state in ENGAGED_STATES or self.mode == ardusub.MODE_GUIDED
+        self._cancel_timers()
+        if was_engaged:
+            for _ in range(3):
+                self._send_command(ZERO_COMMAND, "shutdown")
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        self._event("state", "service stopped", state="stopped")
+        log.info("stopped (zero setpoint sent: %s)", was_engaged)
+        if self.link is not None:
+            self.link.close()
+        if self.telemetry is not None:
+            self.telemetry.close()
+
+    def request_mission_download(self) -> None:
+        """Re-download the mission (SIGHUP)."""
+        log.info("mission download requested")
+        self._mission_trigger.set()
+
+    # ------------------------------------------------------------------ link
+
+    def _source_ids(self) -> tuple[int, int]:
+        config = self.config.autopilot
+        system = config.system_id or (self.target[0] if self.target else config.target_system)
+        return (system or 1, config.component_id)
+
+    async def _link_task(self) -> None:
+        delay_s = self.config.autopilot.reconnect_delay_s
+        while True:
+            try:
+                self.link = await open_link(self.config.autopilot.link, *self._source_ids())
+            except (OSError, ValueError) as exc:
+                log.warning("cannot open link %s: %s", self.config.autopilot.link, exc)
+                await asyncio.sleep(delay_s)
+                continue
+            self._mission_client = None if self.target is None else self._new_mission_client()
+            log.info("link open: %s", self.config.autopilot.link)
+            self._send_heartbeat()
+            try:
+                while True:
+                    self._dispatch(await self.link.recv())
+            except LinkClosedError as exc:
+                log.warning("link lost: %s", exc)
+            if self._mission_client is not None:
+                self._mission_client.abort("link lost")
+            self.link.close()
+            self.link = None
+            self.counters.reconnects += 1
+            self._last_heartbeat_wall = -math.inf
+            self._update_state()
+            await asyncio.sleep(delay_s)
+
+    def _new_mission_client(self) -> MissionClient:
+        assert self.link is not None and self.target is not None
+        return MissionClient(self.link, *self.target)
+
+    def _send(self, msg: MavMessage) -> bool:
+        if self.link is None:
+            return False
+        try:
+            self.link.send(msg)
+        except LinkClosedError:
+            return False
+        return True
+
+    def _time_boot_ms(self) -> int:
+        return int((self.clock() - self._start_wall) * 1000.0) & 0xFFFFFFFF
+
+    def _send_heartbeat(self) -> None:
+        self._send(ardusub.companion_heartbeat())
+
+    async def _heartbeat_task(self) -> None:
+        while True:
+            await asyncio.sleep(1.0)
+            self._send_heartbeat()
+
+    def _dispatch(self, msg: MavMessage) -> None:
+        kind = msg.get_type()
+        source = (msg.get_srcSystem(), msg.get_srcComponent())
+        if self.target is None:
+            if kind == "HEARTBEAT":
+                self._try_lock(msg, source)
+            return
+        if source != self.target:
+            self.counters.foreign_messages += 1
+            return
+        handler = self._handlers.get(kind)
+        if handler is not None:
+            handler(self, msg)
+        elif kind.startswith("MISSION_"):
+            self._on_mission_message(msg)
+
+    def _try_lock(self, msg: MavMessage, source: tuple[int, int]) -> None:
+        config = self.config.autopilot
+        if not ardusub.is_autopilot_heartbeat(msg):
+            return
+        if config.target_system and source[0] != config.target_system:
+            return
+        if source[1] != config.target_component:
+            return
+        self.target = source
+        if self.link is not None:
+            self.link.mav.srcSystem = self._source_ids()[0]
+        self._mission_client = self._new_mission_client()
+        self._watcher = MissionWatcher(*source)
+        log.info("autopilot found: system %d component %d (type %d)", *source, msg.type)
+        self._event("autopilot", "autopilot found", system=source[0], component=source[1])
+        self._on_heartbeat(msg)
+        self._request_streams()
+        self._mission_trigger.set()
+
+    def _request_streams(self) -> None:
+        assert self.target is not None
+        self._last_request_wall = self.clock()
+        rate = self.config.autopilot.pose_rate_hz
+        self._send(ardusub.message_interval(self.target, ardusub.MSG_LOCAL_POSITION_NED, rate))
+        self._send(ardusub.message_interval(self.target, ardusub.MSG_ATTITUDE, rate))
+        self._send(ardusub.message_interval(self.target, ardusub.MSG_MISSION_CURRENT, 1.0))
+        if self.origin is None:
+            self._send(ardusub.request_message(self.target, ardusub.MSG_GPS_GLOBAL_ORIGIN))
+
+    # ------------------------------------------------------------------ messages
+
+    def _on_heartbeat(self, msg: MavMessage) -> None:
+        self._last_heartbeat_wall = self.clock()
+        mode, armed = int(msg.custom_mode), ardusub.is_armed(msg)
+        if (mode, armed) != (self.mode, self.armed):
+            log.info("autopilot mode %d, %s", mode, "armed" if armed else "disarmed")
+            self.mode, self.armed = mode, armed
+        self._update_state()
+
+    def _on_origin(self, msg: MavMessage) -> None:
+        origin = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+        if origin != self.origin:
+            log.info(
+                "EKF origin %.7f, %.7f, %.2f m", *(origin.lat_deg, origin.lon_deg, origin.alt_m)
+            )
+            self.origin = origin
+            if self._pending_items is not None:
+                self._accept_items(self._pending_items)
+
+    def _on_attitude(self, msg: MavMessage) -> None:
+        problem = self._assembler.attitude(msg.time_boot_ms, msg.yaw)
+        if problem is not None:
+            self._on_pose_problem(problem)
+
+    def _on_local_position(self, msg: MavMessage) -> None:
+        result = self._assembler.position(msg.time_boot_ms, msg.x, msg.y, msg.z)
+        if isinstance(result, PoseRejected):
+            self._on_pose_problem(result)
+        else:
+            self._on_pose(result)
+
+    def _on_mission_message(self, msg: MavMessage) -> None:
+        if self._watcher is not None and self._watcher.observe(msg):
+            log.info("mission change noticed (%s)", msg.get_type())
+            self._mission_trigger.set()
+        if self._mission_client is not None:
+            self._mission_client.handle(msg)
+
+    _handlers: dict[str, Callable[[GuidanceService, MavMessage], None]] = {
+        "HEARTBEAT": _on_heartbeat,
+        "GPS_GLOBAL_ORIGIN": _on_origin,
+        "ATTITUDE": _on_attitude,
+        "LOCAL_POSITION_NED": _on_local_position,
+    }
+
+    # ------------------------------------------------------------------ pose and control
+
+    def _on_pose_problem(self, problem: PoseRejected) -> None:
+        if problem.problem is PoseProblem.STALE_ORDER or problem.problem is PoseProblem.NO_ATTITUDE:
+            return
+        if problem.problem is PoseProblem.REBOOT:
+            self._on_reboot(problem.detail)
+            return
+        self.counters.poses_rejected += 1
+        self._pose_fault(f"{problem.problem.value}: {problem.detail}")
+
+    def _pose_fault(self, reason: str) -> None:
+        self._pose_ok = False
+        self.fault_reason = reason
+        self._update_state()
+
+    def _on_reboot(self, detail: str) -> None:
+        self.counters.reboots += 1
+        log.warning("autopilot restarted (%s): re-requesting streams and mission", detail)
+        self._event("fault", "autopilot restarted", detail=detail)
+        self._assembler.reset()
+        self._pose_ok = False
+        self.fault_reason = "autopilot restarted"
+        self.origin = None
+        self._last_step_t_s = None
+        self._update_state()
+        if self.target is not None:
+            self._request_streams()
+        self._mission_trigger.set()
+
+    def _on_pose(self, sample: PoseSample) -> None:
+        self.counters.poses_used += 1
+        self.last_pose = sample
+        self._last_pose_wall = self.clock()
+        self._pose_ok = True
+        self._arm_pose_timer()
+        self._update_state()
+        if self.state is State.TRACKING:
+            self._control_step(sample)
+        elif self.state is State.DONE and self._hold_point is None:
+            self._hold_point = self._final_hold_point(sample)
+        self.watchdog.loop_alive(self.clock())
+        self._publish_state(sample)
+
+    def _control_step(self, sample: PoseSample) -> None:
+        command = self.controller.step(sample.pose, sample.t_s)
+        dt_s = 0.0 if self._last_step_t_s is None else sample.t_s - self._last_step_t_s
+        self._last_step_t_s = sample.t_s
+        command = saturate(self._limiter.apply(command, max(dt_s, 0.0)), self.config.limits)
+        self._send_command(command, "track")
+        self._check_complete(sample)
+
+    def _check_complete(self, sample: PoseSample) -> None:
+        if not self.controller.reference_finished:
+            self._finished_since_t_s = None
+            return
+        if self._finished_since_t_s is None:
+            self._finished_since_t_s = sample.t_s
+        last = self.controller.path.last_waypoint_m
+        distance_m = math.hypot(sample.pose.x_m - last[0], sample.pose.y_m - last[1])
+        waited_s = sample.t_s - self._finished_since_t_s
+        if distance_m <= self.config.mission.done_tolerance_m:
+            how = "within tolerance"
+        elif waited_s >= self.config.mission.done_timeout_s:
+            how = f"done timeout ({waited_s:.0f} s)"
+        else:
+            return
+        self._mission_complete = True
+        self._hold_point = self._final_hold_point(sample)
+        log.info("mission done (%s): %.3f m from the last waypoint", how, distance_m)
+        self._event("mission_done", f"mission done ({how})", final_error_m=distance_m)
+        self._update_state()
+
+    def _final_hold_point(self, sample: PoseSample) -> NedPoint:
+        assert self.mission is not None
+        north, east = self.mission.waypoints_m[-1]
+        return NedPoint(north, east, sample.down_m)
+
+    def _path_from(self, sample: PoseSample, resumed: bool) -> ReferencePath | None:
+        """The path from the vehicle through the waypoints not yet reached."""
+        assert self.mission is not None
+        speeds = self.mission.leg_speeds(self.config.controller.speed_m_s)
+        remaining = list(self.mission.waypoints_m[self._progress :])
+        first = remaining[0]
+        vehicle = (sample.pose.x_m, sample.pose.y_m)
+        exact = self.config.controller.start == "first_waypoint" and not resumed
+        far = math.hypot(vehicle[0] - first[0], vehicle[1] - first[1]) >= _MIN_PREPEND_M
+        prepend = far and not (exact and self._progress == 0)
+        leg_speeds = list(speeds[self._progress :])
+        if prepend:
+            remaining.insert(0, vehicle)
+            leg_speeds.insert(0, speeds[max(self._progress - 1, 0)] if speeds else 0.0)
+        if len(remaining) < 2:
+            return None
+        self._path_base = _PathBase(self._progress, prepend)
+        return ReferencePath(remaining, leg_speeds[: len(remaining) - 1])
+
+    def _record_progress(self) -> None:
+        """Remember which waypoint the reference was heading to (to resume from there)."""
+        if self.mission is None:
+            return
+        last = len(self.mission.waypoints_m) - 1
+        if self.controller.reference_finished:
+            self._progress = last
+            return
+        reached = self.controller.snapshot().get("leg", 0.0)
+        heading_to = self._path_base.first + int(reached) + (0 if self._path_base.prepended else 1)
+        self._progress = min(heading_to, last)
+
+    def _begin_tracking(self, sample: PoseSample, previous: State) -> bool:
+        """Start the controller from the vehicle's pose; False when nothing is left to fly."""
+        path = self._path_from(sample, resumed=previous is not State.READY or self._progress > 0)
+        if path is None:
+            self._mission_complete = True
+            return False
+        self.controller.start(path, sample.pose, sample.t_s)
+        self._limiter.reset(ZERO_COMMAND)
+        self._last_step_t_s = None
+        self._finished_since_t_s = None
+        return True
+
+    # ------------------------------------------------------------------ state machine
+
+    def _inputs(self) -> Inputs:
+        present = (
+            self.link is not None
+            and self.clock() - self._last_heartbeat_wall
+            <= self.config.autopilot.heartbeat_timeout_s
+        )
+        return Inputs(
+            autopilot_present=present,
+            mission_ready=self.mission is not None and self.origin is not None,
+            guided_and_armed=self.mode == ardusub.MODE_GUIDED and self.armed,
+            pose_ok=self._pose_ok and self.last_pose is not None,
+            mission_complete=self._mission_complete,
+        )
+
+    def _update_state(self) -> None:
+        previous = self.state
+        new = next_state(previous, self._inputs())
+        if new is State.TRACKING and previous is not State.TRACKING:
+            assert self.last_pose is not None
+            if not self._begin_tracking(self.last_pose, previous):
+                new = next_state(previous, self._inputs())
+        if new is previous:
+            return
+        if previous is State.TRACKING:
+            self._record_progress()
+        self.state = new
+        reason = self.fault_reason if new is State.FAULT else ""
+        log.info("state %s -> %s%s", previous, new, f" ({reason})" if reason else "")
+        self._event(
+            "state", f"{previous} -> {new}", state=str(new), previous=str(previous), reason=reason
+        )
+        self.notifier.status(f"{new}{': ' + reason if reason else ''}")
+        if new is State.FAULT:
+            self._send_command(ZERO_COMMAND, "fault")
+        elif new is State.DONE:
+            if self.last_pose is not None and self._hold_point is None:
+                self._hold_point = self._final_hold_point(self.last_pose)
+            self._send_end_setpoint()
+        elif new is not State.TRACKING:
+            self._cancel_timers(pose=False)
+
+    # ------------------------------------------------------------------ sending
+
+    def _send_command(self, command: Command, reason: str) -> None:
+        assert math.isfinite(command.surge_m_s) and math.isfinite(command.yaw_rate_rad_s)
+        self.last_command = command
+        if self.target is not None and self._send(
+            ardusub.surge_yaw_rate_setpoint(self._time_boot_ms(), self.target, command)
+        ):
+            self.counters.setpoints_sent += 1
+        self._sent(reason, command, ardusub.TYPE_MASK_SURGE_YAW_RATE)
+
+    def _send_end_setpoint(self) -> None:
+        point = self._hold_point
+        if self.config.mission.end_action == "zero" or point is None or self.target is None:
+            self._send_command(ZERO_COMMAND, "done")
+            return
+        self.last_command = ZERO_COMMAND
+        if self._send(
+            ardusub.hold_setpoint(
+                self._time_boot_ms(), self.target, point.north_m, point.east_m, point.down_m
+            )
+        ):
+            self.counters.setpoints_sent += 1
+        self._sent("hold", ZERO_COMMAND, ardusub.TYPE_MASK_HOLD)
+
+    def _sent(self, reason: str, command: Command, type_mask: int) -> None:
+        self._last_send_wall = self.clock()
+        self._arm_resend_timer()
+        if self.telemetry is not None:
+            self.telemetry.setpoint(
+                {
+                    "t_s": self.last_pose.t_s if self.last_pose else None,
+                    "surge_m_s": command.surge_m_s,
+                    "yaw_rate_rad_s": command.yaw_rate_rad_s,
+                    "type_mask": type_mask,
+                    "reason": reason,
+                }
+            )
+
+    def _arm_resend_timer(self) -> None:
+        if self._resend_timer is not None:
+            self._resend_timer.cancel()
+        loop = asyncio.get_running_loop()
+        self._resend_timer = loop.call_at(loop.time() + self._period_s, self._resend)
+
+    def _resend(self) -> None:
+        self._resend_timer = None
+        if self.state is State.TRACKING:
+            self._send_command(self.last_command, "resend")
+        elif self.state is State.FAULT:
+            self._send_command(ZERO_COMMAND, "fault")
+        elif self.state is State.DONE:
+            self._send_end_setpoint()
+
+    def _arm_pose_timer(self) -> None:
+        if self._pose_timer is not None:
+            self._pose_timer.cancel()
+        loop = asyncio.get_running_loop()
+        self._pose_timer = loop.call_at(
+            loop.time() + self.config.loop.pose_timeout_s, self._pose_timeout
+        )
+
+    def _pose_timeout(self) -> None:
+        self._pose_timer = None
+        self._pose_fault(f"no pose for {self.config.loop.pose_timeout_s:.2f} s")
+
+    def _cancel_timers(self, pose: bool = True) -> None:
+        if self._resend_timer is not None:
+            self._resend_timer.cancel()
+            self._resend_timer = None
+        if pose and self._pose_timer is not None:
+            self._pose_timer.cancel()
+            self._pose_timer = None
+
+    # ------------------------------------------------------------------ periodic work
+
+    async def _supervise_task(self) -> None:
+        """Autopilot presence, stream re-requests, engagement requests, idle telemetry."""
+        while True:
+            await asyncio.sleep(_SUPERVISE_PERIOD_S)
+            now = self.clock()
+            self._update_state()
+            if self.target is None or self.link is None:
+                continue
+            streams_stale = now - self._last_pose_wall > _STREAM_STALE_S or self.origin is None
+            if streams_stale and now - self._last_request_wall > _REQUEST_RETRY_S:
+                self._request_streams()
+            if self.config.autopilot.engage and self.state is State.READY:
+                self._request_engagement(now)
+            if self.state not in ENGAGED_STATES:
+                self.watchdog.loop_alive(now)
+                self._publish_state(self.last_pose)
+
+    def _request_engagement(self, now: float) -> None:
+        assert self.target is not None
+        if now - self._last_request_wall < _REQUEST_RETRY_S:
+            return
+        self._last_request_wall = now
+        if self.mode != ardusub.MODE_GUIDED:
+            self._send(ardusub.set_mode(self.target, ardusub.MODE_GUIDED))
+        elif not self.armed:
+            self._send(ardusub.arm(self.target))
+
+    async def _watchdog_task(self) -> None:
+        interval_s = self.notifier.watchdog_interval_s()
+        if interval_s is None:
+            return
+        while True:
+            await asyncio.sleep(interval_s)
+            if self.watchdog.healthy(self.clock()):
+                self.notifier.watchdog()
+
+    # ------------------------------------------------------------------ mission
+
+    async def _mission_task(self) -> None:
+        poll_s = self.config.mission.poll_interval_s or None
+        while True:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._mission_trigger.wait(), poll_s)
+            self._mission_trigger.clear()
+            client = self._mission_client
+            if client is None:
+                continue
+            self.counters.mission_downloads += 1
+            try:
+                items = await client.download()
+            except MissionError as exc:
+                if self._watcher is not None:
+                    self._watcher.note_download_failed()
+                log.error("mission download failed: %s", exc)
+                self._event("mission_rejected", f"mission download failed: {exc}")
+                continue
+            if self._watcher is not None:
+                self._watcher.note_downloaded(len(items))
+            self._accept_items(items)
+
+    def _accept_items(self, items: list[MissionItem]) -> None:
+        if self.origin is None:
+            log.info("mission of %d items waits for the EKF origin", len(items))
+            self._pending_items = items
+            return
+        self._pending_items = None
+        try:
+            mission = mission_from_items(
+                items,
+                self.origin,
+                max_range_m=self.config.mission.max_range_m,
+                min_waypoints=1 if self.config.controller.start == "vehicle" else 2,
+            )
+        except MissionError as exc:
+            self.counters.missions_rejected += 1
+            kept = "the previous mission stays in force" if self.mission else "nothing to fly"
+            log.error("mission rejected: %s (%s)", exc, kept)
+            self._event("mission_rejected", f"mission rejected: {exc}; {kept}", reason=str(exc))
+            return
+        if self.mission is not None and mission.waypoints_m == self.mission.waypoints_m:
+            return
+        self._set_mission(mission)
+
+    def _set_mission(self, mission: Mission) -> None:
+        replacing = self.mission is not None
+        self.mission = mission
+        self._progress = 0
+        self._mission_complete = False
+        self._hold_point = None
+        for note in mission.skipped:
+            log.warning("mission item not flown: %s", note)
+        log.info(
+            "%s mission: %d waypoints, %d items (%d skipped)",
+            "new" if replacing else "loaded",
+            len(mission.waypoints_m),
+            mission.item_count,
+            len(mission.skipped),
+        )
+        self._publish_mission(mission)
+        if self.state is State.TRACKING and self.last_pose is not None:
+            path = self._path_from(self.last_pose, resumed=True)
+            if path is not None:
+                self.controller.replace_path(path, self.last_pose.t_s)
+                self._finished_since_t_s = None
+        self._update_state()
+
+    # ------------------------------------------------------------------ telemetry
+
+    def _event(self, kind: str, message: str, **fields: object) -> None:
+        if self.telemetry is not None:
+            self.telemetry.event(kind, message, **fields)
+
+    def _publish_state(self, sample: PoseSample | None) -> None:
+        if self.telemetry is None:
+            return
+        payload: dict[str, object] = {
+            "t_s": sample.t_s if sample else None,
+            "state": str(self.state),
+            "controller": self.controller.name,
+            "x_m": sample.pose.x_m if sample else None,
+            "y_m": sample.pose.y_m if sample else None,
+            "yaw_rad": sample.pose.yaw_rad if sample else None,
+            "surge_m_s": self.last_command.surge_m_s,
+            "yaw_rate_rad_s": self.last_command.yaw_rate_rad_s,
+            "fault": self.fault_reason if self.state is State.FAULT else None,
+        }
+        if self.state is State.TRACKING and sample is not None:
+            payload.update(self.controller.snapshot())
+            payload["cross_track_m"] = self.controller.path.cross_track_m(
+                sample.pose.x_m, sample.pose.y_m
+            )
+        self.telemetry.state(payload, self.clock())
+
+    def _publish_mission(self, mission: Mission) -> None:
+        if self.telemetry is None or self.origin is None:
+            return
+        origin = self.origin
+        ned = [
+            (north, east, depth)
+            for (north, east), depth in zip(mission.waypoints_m, mission.depths_m, strict=True)
+        ]
+        self.telemetry.mission(
+            {
+                "waypoints_ned_m": [list(p) for p in ned],
+                "waypoints_global": [
+                    [g.lat_deg, g.lon_deg, g.alt_m]
+                    for g in (ned_to_geo(NedPoint(*p), origin) for p in ned)
+                ],
+                "leg_speeds_m_s": list(mission.leg_speeds(self.config.controller.speed_m_s)),
+                "skipped_items": list(mission.skipped),
+                "source_count": mission.item_count,
+            }
+        )
