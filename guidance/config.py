@@ -15,6 +15,7 @@ from guidance.configfile import ConfigError, Section, read_toml
 from guidance.controllers import CONTROLLER_NAMES, PRESETS, Gains
 from guidance.limits import Limits
 from guidance.link import LinkUrlError, parse_link_url
+from guidance.paths import DEFAULT_CONFIG
 from guidance.telemetry import TelemetryConfig
 
 _GAIN_KEYS = ("k1", "k2", "delta1", "delta2", "a1", "a2", "b1", "b2", "d1", "d2")
@@ -28,7 +29,7 @@ class AutopilotConfig:
     target_system: int = 0
     target_component: int = 1
     heartbeat_timeout_s: float = 3.0
-    pose_rate_hz: float = 20.0
+    pose_rate_hz: float = 50.0
     engage: bool = False
     reconnect_delay_s: float = 1.0
 
@@ -52,7 +53,7 @@ class LoopConfig:
 @dataclass(frozen=True)
 class MissionConfig:
     max_range_m: float = 5000.0
-    done_tolerance_m: float = 0.1
+    done_tolerance_m: float = 0.05
     done_timeout_s: float = 30.0
     end_action: str = "hold"
     poll_interval_s: float = 0.0
@@ -182,7 +183,5 @@ def parse_config(data: dict[str, object], source: str) -> ServiceConfig:
 
 def load_config(path: str | Path | None = None) -> ServiceConfig:
     """Load and validate a configuration file (the shipped default when `path` is None)."""
-    from guidance.paths import DEFAULT_CONFIG
-
     target = DEFAULT_CONFIG if path is None else Path(path)
     return parse_config(read_toml(target), str(target))

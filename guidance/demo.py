@@ -19,6 +19,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from matplotlib.figure import Figure
+
 from guidance.config import ServiceConfig, load_config
 from guidance.engagement import State
 from guidance.flight_summary import FlightSummary, SetpointRecord, TrackPoint, summarise
@@ -47,6 +49,7 @@ class DemoOptions:
     speed_m_s: float | None = None
     config_path: str | None = None
     telemetry: bool = True
+    sitl_args: tuple[str, ...] = ()  # further options for the stub (lag, current, ...)
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,19 @@ async def _until(condition: Callable[[], bool], timeout_s: float, what: str) -> 
         if time.monotonic() > deadline:
             raise TimeoutError(f"timed out after {timeout_s:.0f} s waiting for {what}")
         await asyncio.sleep(0.05)
+
+
+def _same_points(service: GuidanceService, waypoints_m: tuple[tuple[float, float], ...]) -> bool:
+    """The service flies these waypoints (to the 1e-7 degree resolution of the wire)."""
+    mission = service.mission
+    return (
+        mission is not None
+        and len(mission.waypoints_m) == len(waypoints_m)
+        and all(
+            math.hypot(a[0] - b[0], a[1] - b[1]) < 0.05
+            for a, b in zip(mission.waypoints_m, waypoints_m, strict=True)
+        )
+    )
 
 
 def read_track(path: Path) -> list[TrackPoint]:
@@ -112,6 +128,7 @@ async def run_demo(options: DemoOptions) -> DemoResult:
         str(track_log),
         "--setpoint-log",
         str(setpoint_log),
+        *options.sitl_args,
     ]
     gcs_url = f"udpout://127.0.0.1:{GCS_PORT + PORT_STEP * options.instance}"
     first = scenario.waypoints_m[0]
@@ -131,9 +148,7 @@ async def run_demo(options: DemoOptions) -> DemoResult:
                 print(f"ground station: uploaded {len(items) - 1} waypoints")
                 await _until(
                     lambda: (
-                        service.mission is not None
-                        and service.mission.waypoints_m == scenario.waypoints_m
-                        and service.state is State.READY
+                        _same_points(service, scenario.waypoints_m) and service.state is State.READY
                     ),
                     30.0,
                     "the service to load the mission",
@@ -169,12 +184,7 @@ def plot_flight(
     path_out: Path,
     config: ServiceConfig,
 ) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figure = plt.figure(figsize=(11, 5.5), layout="constrained")
+    figure = Figure(figsize=(11, 5.5), layout="constrained")
     grid = figure.add_gridspec(2, 2, width_ratios=(1.1, 1))
     axes = figure.add_subplot(grid[:, 0])
     wx = [p[1] for p in scenario.waypoints_m]
@@ -203,5 +213,4 @@ def plot_flight(
     yaw.set_xlabel("time since engagement (s, simulation)")
     yaw.grid(True, alpha=0.3)
     figure.savefig(path_out, dpi=120)
-    plt.close(figure)
     return path_out

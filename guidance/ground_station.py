@@ -60,14 +60,18 @@ class GroundStation:
             self._mavsdk = None
 
     async def upload_mission(self, items: Sequence[MissionItem]) -> None:
-        """Upload raw items (seq 0 = home) with MissionRaw."""
+        """Upload raw items (seq 0 = home) with MissionRaw.
+
+        MAVSDK insists that exactly one item is marked current: the first, unless one is.
+        """
+        current_seq = next((item.seq for item in items if item.current), 0)
         await MissionRawAsync(self._system).upload_mission(
             [
                 MavsdkMissionItem(
                     item.seq,
                     item.frame,
                     item.command,
-                    item.current,
+                    int(item.seq == current_seq),
                     item.autocontinue,
                     item.param1,
                     item.param2,

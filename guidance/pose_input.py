@@ -1,5 +1,11 @@
 """The vehicle's pose from ArduSub's LOCAL_POSITION_NED and ATTITUDE, checked before use.
 
+The two messages are streamed separately, so the latest ATTITUDE is usually a little older
+than a new position (up to one stream period). The yaw is carried to the position's
+timestamp with ATTITUDE's own yaw rate (`yaw + yawspeed * (t_position - t_attitude)`):
+with a 20 Hz stream an unextrapolated yaw would lag by 50 ms, enough to put the sliding
+mode's yaw loop (gain k2 / delta2 = 25 1/s with the paper's gains) into a limit cycle.
+
 Pure code: the service feeds it message fields with the autopilot's `time_boot_ms`; it
 returns a `PoseSample` for every new position, or says why the input cannot be flown on
 (NaN, infinite, absurdly far, time going backwards). A jump back in time of more than
@@ -13,7 +19,10 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
+from guidance.kinematics import wrap_angle
 from guidance.types import Pose
+
+_MAX_EXTRAPOLATION_S = 0.25
 
 
 class PoseProblem(Enum):
@@ -48,6 +57,7 @@ class PoseAssembler:
         self._max_range_m = max_range_m
         self._reboot_backstep_s = reboot_backstep_s
         self._yaw_rad: float | None = None
+        self._yaw_rate_rad_s = 0.0
         self._last_position_t_s: float | None = None
         self._last_attitude_t_s: float | None = None
 
@@ -64,15 +74,18 @@ class PoseAssembler:
             return PoseRejected(PoseProblem.REBOOT, f"time {previous:.3f} s -> {t_s:.3f} s")
         return PoseRejected(PoseProblem.STALE_ORDER, f"{t_s:.3f} s after {previous:.3f} s")
 
-    def attitude(self, time_boot_ms: int, yaw_rad: float) -> PoseRejected | None:
-        """Take an ATTITUDE message; returns a problem or None."""
+    def attitude(
+        self, time_boot_ms: int, yaw_rad: float, yaw_rate_rad_s: float = 0.0
+    ) -> PoseRejected | None:
+        """Take an ATTITUDE message (yaw, yawspeed); returns a problem or None."""
         t_s = time_boot_ms / 1000.0
         if (back := self._went_back(self._last_attitude_t_s, t_s)) is not None:
             return back
-        if not math.isfinite(yaw_rad):
-            return PoseRejected(PoseProblem.NOT_FINITE, f"yaw {yaw_rad}")
+        if not (math.isfinite(yaw_rad) and math.isfinite(yaw_rate_rad_s)):
+            return PoseRejected(PoseProblem.NOT_FINITE, f"yaw {yaw_rad}, rate {yaw_rate_rad_s}")
         self._last_attitude_t_s = t_s
         self._yaw_rad = yaw_rad
+        self._yaw_rate_rad_s = yaw_rate_rad_s
         return None
 
     def position(
@@ -89,6 +102,10 @@ class PoseAssembler:
                 PoseProblem.OUT_OF_RANGE, f"({x_m:.1f}, {y_m:.1f}) beyond {self._max_range_m} m"
             )
         self._last_position_t_s = t_s
-        if self._yaw_rad is None:
+        if self._yaw_rad is None or self._last_attitude_t_s is None:
             return PoseRejected(PoseProblem.NO_ATTITUDE, "waiting for ATTITUDE")
-        return PoseSample(t_s, Pose(x_m, y_m, self._yaw_rad), z_m)
+        ahead_s = t_s - self._last_attitude_t_s
+        yaw_rad = self._yaw_rad
+        if 0.0 < ahead_s <= _MAX_EXTRAPOLATION_S:
+            yaw_rad = wrap_angle(yaw_rad + self._yaw_rate_rad_s * ahead_s)
+        return PoseSample(t_s, Pose(x_m, y_m, yaw_rad), z_m)

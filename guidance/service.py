@@ -19,6 +19,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 from guidance import ardusub
 from guidance.config import ServiceConfig
@@ -40,6 +41,7 @@ log = logging.getLogger("guidance.service")
 _SUPERVISE_PERIOD_S = 0.1
 _STREAM_STALE_S = 2.0
 _REQUEST_RETRY_S = 1.0
+_RETRY_S = 2.0
 _MIN_PREPEND_M = 0.01
 
 
@@ -294,7 +296,7 @@ class GuidanceService:
                 self._accept_items(self._pending_items)
 
     def _on_attitude(self, msg: MavMessage) -> None:
-        problem = self._assembler.attitude(msg.time_boot_ms, msg.yaw)
+        problem = self._assembler.attitude(msg.time_boot_ms, msg.yaw, msg.yawspeed)
         if problem is not None:
             self._on_pose_problem(problem)
 
@@ -312,7 +314,7 @@ class GuidanceService:
         if self._mission_client is not None:
             self._mission_client.handle(msg)
 
-    _handlers: dict[str, Callable[[GuidanceService, MavMessage], None]] = {
+    _handlers: ClassVar[dict[str, Callable[[GuidanceService, MavMessage], None]]] = {
         "HEARTBEAT": _on_heartbeat,
         "GPS_GLOBAL_ORIGIN": _on_origin,
         "ATTITUDE": _on_attitude,
@@ -612,8 +614,9 @@ class GuidanceService:
             except MissionError as exc:
                 if self._watcher is not None:
                     self._watcher.note_download_failed()
-                log.error("mission download failed: %s", exc)
+                log.error("mission download failed: %s (retrying in %.0f s)", exc, _RETRY_S)
                 self._event("mission_rejected", f"mission download failed: {exc}")
+                asyncio.get_running_loop().call_later(_RETRY_S, self._mission_trigger.set)
                 continue
             if self._watcher is not None:
                 self._watcher.note_downloaded(len(items))

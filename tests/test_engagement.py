@@ -38,9 +38,7 @@ def test_never_fights_the_pilot() -> None:
 
 def test_lost_autopilot_while_engaged_is_a_fault() -> None:
     assert next_state(State.TRACKING, with_(autopilot_present=False)) is State.FAULT
-    assert next_state(State.READY, with_(autopilot_present=False)) is (
-        State.WAITING_FOR_AUTOPILOT
-    )
+    assert next_state(State.READY, with_(autopilot_present=False)) is (State.WAITING_FOR_AUTOPILOT)
 
 
 def test_done_until_new_mission() -> None:
@@ -85,3 +83,13 @@ def test_time_backwards_small_is_reorder_large_is_reboot() -> None:
     reboot = poses.position(200, 0.0, 0.0, 0.0)
     assert isinstance(reboot, PoseRejected) and reboot.problem is PoseProblem.REBOOT
     assert poses.attitude(10, math.nan) is not None
+
+
+def test_yaw_carried_to_the_position_timestamp() -> None:
+    poses = PoseAssembler(max_range_m=1000.0)
+    poses.attitude(1000, 0.2, 1.0)  # 0.2 rad, turning at 1 rad/s
+    sample = poses.position(1050, 0.0, 0.0, 0.0)
+    assert isinstance(sample, PoseSample)
+    assert math.isclose(sample.pose.yaw_rad, 0.25)
+    late = poses.position(2000, 0.0, 0.0, 0.0)  # attitude stream stalled: no extrapolation
+    assert isinstance(late, PoseSample) and late.pose.yaw_rad == 0.2
