@@ -26,7 +26,6 @@ from guidance.config import ServiceConfig
 from guidance.controllers import Controller, make_controller
 from guidance.engagement import ENGAGED_STATES, Inputs, State, next_state
 from guidance.geodesy import GeoPoint, NedPoint, ned_to_geo
-from guidance.limits import RateLimiter, saturate
 from guidance.link import Link, LinkClosedError, MavMessage, open_link
 from guidance.mission import Mission, MissionError, MissionItem, MissionWatcher, mission_from_items
 from guidance.mission_protocol import MissionClient
@@ -42,6 +41,8 @@ _SUPERVISE_PERIOD_S = 0.1
 _STREAM_STALE_S = 2.0
 _REQUEST_RETRY_S = 1.0
 _RETRY_S = 2.0
+# Re-send a little before the period is up, so timer latency never stretches a gap past it.
+_RESEND_FRACTION = 0.9
 _MIN_PREPEND_M = 0.01
 
 
@@ -89,7 +90,6 @@ class GuidanceService:
         self.controller: Controller = make_controller(
             config.controller.name, config.controller.gains, config.limits
         )
-        self._limiter = RateLimiter(config.limits)
         self._assembler = PoseAssembler(config.loop.max_pose_range_m)
         self._period_s = 1.0 / config.loop.setpoint_rate_hz
         self._start_wall = clock()
@@ -116,7 +116,6 @@ class GuidanceService:
         self.last_pose: PoseSample | None = None
         self._last_pose_wall = -math.inf
         self._pose_ok = False
-        self._last_step_t_s: float | None = None
         self.last_command = ZERO_COMMAND
         self._last_send_wall = -math.inf
         self._resend_timer: asyncio.TimerHandle | None = None
@@ -345,7 +344,6 @@ class GuidanceService:
         self._pose_ok = False
         self.fault_reason = "autopilot restarted"
         self.origin = None
-        self._last_step_t_s = None
         self._update_state()
         if self.target is not None:
             self._request_streams()
@@ -357,8 +355,9 @@ class GuidanceService:
         self._last_pose_wall = self.clock()
         self._pose_ok = True
         self._arm_pose_timer()
-        self._update_state()
-        if self.state is State.TRACKING:
+        was_tracking = self.state is State.TRACKING
+        self._update_state()  # entering TRACKING sends the initial command itself
+        if was_tracking and self.state is State.TRACKING:
             self._control_step(sample)
         elif self.state is State.DONE and self._hold_point is None:
             self._hold_point = self._final_hold_point(sample)
@@ -366,11 +365,8 @@ class GuidanceService:
         self._publish_state(sample)
 
     def _control_step(self, sample: PoseSample) -> None:
-        command = self.controller.step(sample.pose, sample.t_s)
-        dt_s = 0.0 if self._last_step_t_s is None else sample.t_s - self._last_step_t_s
-        self._last_step_t_s = sample.t_s
-        command = saturate(self._limiter.apply(command, max(dt_s, 0.0)), self.config.limits)
-        self._send_command(command, "track")
+        # The controller saturates and rate-limits its commands itself (config [limits]).
+        self._send_command(self.controller.step(sample.pose, sample.t_s), "track")
         self._check_complete(sample)
 
     def _check_complete(self, sample: PoseSample) -> None:
@@ -399,19 +395,19 @@ class GuidanceService:
         north, east = self.mission.waypoints_m[-1]
         return NedPoint(north, east, sample.down_m)
 
-    def _path_from(self, sample: PoseSample, resumed: bool) -> ReferencePath | None:
-        """The path from the vehicle through the waypoints not yet reached."""
+    def _path_from(self, start: tuple[float, float], resumed: bool) -> ReferencePath | None:
+        """The path from `start` (the vehicle, or the reference point when a mission is
+        replaced mid-run) through the waypoints not yet reached."""
         assert self.mission is not None
         speeds = self.mission.leg_speeds(self.config.controller.speed_m_s)
         remaining = list(self.mission.waypoints_m[self._progress :])
         first = remaining[0]
-        vehicle = (sample.pose.x_m, sample.pose.y_m)
         exact = self.config.controller.start == "first_waypoint" and not resumed
-        far = math.hypot(vehicle[0] - first[0], vehicle[1] - first[1]) >= _MIN_PREPEND_M
+        far = math.hypot(start[0] - first[0], start[1] - first[1]) >= _MIN_PREPEND_M
         prepend = far and not (exact and self._progress == 0)
         leg_speeds = list(speeds[self._progress :])
         if prepend:
-            remaining.insert(0, vehicle)
+            remaining.insert(0, start)
             leg_speeds.insert(0, speeds[max(self._progress - 1, 0)] if speeds else 0.0)
         if len(remaining) < 2:
             return None
@@ -432,13 +428,12 @@ class GuidanceService:
 
     def _begin_tracking(self, sample: PoseSample, previous: State) -> bool:
         """Start the controller from the vehicle's pose; False when nothing is left to fly."""
-        path = self._path_from(sample, resumed=previous is not State.READY or self._progress > 0)
+        vehicle = (sample.pose.x_m, sample.pose.y_m)
+        path = self._path_from(vehicle, resumed=previous is not State.READY or self._progress > 0)
         if path is None:
             self._mission_complete = True
             return False
         self.controller.start(path, sample.pose, sample.t_s)
-        self._limiter.reset(ZERO_COMMAND)
-        self._last_step_t_s = None
         self._finished_since_t_s = None
         return True
 
@@ -476,13 +471,16 @@ class GuidanceService:
             "state", f"{previous} -> {new}", state=str(new), previous=str(previous), reason=reason
         )
         self.notifier.status(f"{new}{': ' + reason if reason else ''}")
-        if new is State.FAULT:
+        if new is State.TRACKING:
+            assert self.last_pose is not None
+            self._control_step(self.last_pose)  # at the start time: the initial command
+        elif new is State.FAULT:
             self._send_command(ZERO_COMMAND, "fault")
         elif new is State.DONE:
             if self.last_pose is not None and self._hold_point is None:
                 self._hold_point = self._final_hold_point(self.last_pose)
             self._send_end_setpoint()
-        elif new is not State.TRACKING:
+        else:
             self._cancel_timers(pose=False)
 
     # ------------------------------------------------------------------ sending
@@ -528,7 +526,9 @@ class GuidanceService:
         if self._resend_timer is not None:
             self._resend_timer.cancel()
         loop = asyncio.get_running_loop()
-        self._resend_timer = loop.call_at(loop.time() + self._period_s, self._resend)
+        self._resend_timer = loop.call_at(
+            loop.time() + _RESEND_FRACTION * self._period_s, self._resend
+        )
 
     def _resend(self) -> None:
         self._resend_timer = None
@@ -662,7 +662,11 @@ class GuidanceService:
         )
         self._publish_mission(mission)
         if self.state is State.TRACKING and self.last_pose is not None:
-            path = self._path_from(self.last_pose, resumed=True)
+            # Continue from where the reference is, so the bio-inspired layers see no jump
+            # in their input and the commands stay continuous.
+            snapshot = self.controller.snapshot()
+            here = (snapshot["reference_x_m"], snapshot["reference_y_m"])
+            path = self._path_from(here, resumed=True)
             if path is not None:
                 self.controller.replace_path(path, self.last_pose.t_s)
                 self._finished_since_t_s = None

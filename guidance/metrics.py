@@ -1,0 +1,96 @@
+"""The metrics of DESIGN.md 1, computed from a simulated run.
+
+Definitions (so that results compare across implementations):
+- peak |u_c| and |r_c| over the run;
+- peak |du_c/dt| and |dr_c/dt| by first differences on the control grid of the run (its
+  `dt_s`), starting from the zero command of the vehicle at rest before `t = 0`, so a
+  command that does not start at zero counts as a jump;
+- total variation of `r_c`: the sum of `|r_c[k+1] - r_c[k]|`, from rest as above;
+- cross-track distance: the exact distance from the vehicle to the nearest segment of the
+  polyline, its RMS and max over `t >= 2 s`;
+- final error: distance from the vehicle to the last waypoint at the end of the run;
+- `t_0.1`: the first tick at which the cross-track distance is below 0.1 m (None if never);
+- after each interior vertex (from the time the reference passes it until it passes the next
+  one, or the end of the run), the signed extreme of `r_c` (the value of largest magnitude).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+from guidance.simulate import Trace
+
+CROSS_TRACK_FROM_S = 2.0
+NEAR_TRACK_M = 0.1
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    dt_s: float
+    peak_surge_m_s: float
+    peak_yaw_rate_rad_s: float
+    peak_surge_rate_m_s2: float
+    peak_yaw_accel_rad_s2: float
+    yaw_rate_total_variation_rad_s: float
+    rms_cross_track_m: float
+    max_cross_track_m: float
+    final_error_m: float
+    time_within_0_1_m_s: float | None
+    turn_yaw_rate_extremes_rad_s: tuple[float, ...]
+
+    def as_dict(self) -> dict[str, object]:
+        values = asdict(self)
+        values["turn_yaw_rate_extremes_rad_s"] = list(self.turn_yaw_rate_extremes_rad_s)
+        return values
+
+
+def _differences_from_rest(values: Sequence[float]) -> list[float]:
+    previous = [0.0, *values[:-1]]
+    return [abs(v - p) for v, p in zip(values, previous, strict=True)]
+
+
+def signed_extreme(values: Sequence[float]) -> float:
+    """The value of largest magnitude (0 for an empty sequence)."""
+    return max(values, key=abs, default=0.0)
+
+
+def turn_extremes(trace: Trace) -> tuple[float, ...]:
+    """Signed extreme of `r_c` after each interior vertex of the path."""
+    vertex_times = trace.path.leg_start_times_s[1:]
+    extremes = []
+    for index, start_s in enumerate(vertex_times):
+        end_s = vertex_times[index + 1] if index + 1 < len(vertex_times) else math.inf
+        window = [
+            r for t, r in zip(trace.t_s, trace.yaw_rate_rad_s, strict=True) if start_s <= t < end_s
+        ]
+        extremes.append(signed_extreme(window))
+    return tuple(extremes)
+
+
+def compute_metrics(trace: Trace) -> RunMetrics:
+    path = trace.path
+    dt_s = trace.dt_s
+    cross_track = [
+        path.distance_to_polyline_m(x, y) for x, y in zip(trace.x_m, trace.y_m, strict=True)
+    ]
+    settled = [d for t, d in zip(trace.t_s, cross_track, strict=True) if t >= CROSS_TRACK_FROM_S]
+    near = next((t for t, d in zip(trace.t_s, cross_track, strict=True) if d < NEAR_TRACK_M), None)
+    yaw_rate_steps = _differences_from_rest(trace.yaw_rate_rad_s)
+    last_x, last_y = path.last_waypoint_m
+    return RunMetrics(
+        dt_s=dt_s,
+        peak_surge_m_s=max(abs(u) for u in trace.surge_m_s),
+        peak_yaw_rate_rad_s=max(abs(r) for r in trace.yaw_rate_rad_s),
+        peak_surge_rate_m_s2=max(_differences_from_rest(trace.surge_m_s)) / dt_s,
+        peak_yaw_accel_rad_s2=max(yaw_rate_steps) / dt_s,
+        yaw_rate_total_variation_rad_s=math.fsum(yaw_rate_steps),
+        rms_cross_track_m=math.sqrt(math.fsum(d * d for d in settled) / len(settled))
+        if settled
+        else 0.0,
+        max_cross_track_m=max(settled, default=0.0),
+        final_error_m=math.hypot(trace.x_m[-1] - last_x, trace.y_m[-1] - last_y),
+        time_within_0_1_m_s=near,
+        turn_yaw_rate_extremes_rad_s=turn_extremes(trace),
+    )
