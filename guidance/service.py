@@ -24,6 +24,7 @@ from typing import ClassVar
 from guidance import ardusub
 from guidance.config import ServiceConfig
 from guidance.controllers import Controller, make_controller
+from guidance.debughang import HangSwitch
 from guidance.engagement import ENGAGED_STATES, Inputs, State, next_state
 from guidance.geodesy import GeoPoint, NedPoint, ned_to_geo
 from guidance.link import Link, LinkClosedError, MavMessage, open_link
@@ -31,7 +32,7 @@ from guidance.mission import Mission, MissionError, MissionItem, MissionWatcher,
 from guidance.mission_protocol import MissionClient
 from guidance.path import ReferencePath
 from guidance.pose_input import PoseAssembler, PoseProblem, PoseRejected, PoseSample
-from guidance.sdnotify import Notifier, WatchdogPolicy
+from guidance.sdnotify import Notifier, WatchdogPolicy, feed_watchdog
 from guidance.telemetry import Telemetry
 from guidance.types import ZERO_COMMAND, Command
 
@@ -41,6 +42,8 @@ _SUPERVISE_PERIOD_S = 0.1
 _STREAM_STALE_S = 2.0
 _REQUEST_RETRY_S = 1.0
 _RETRY_S = 2.0
+# A reader that has been handling one message this long is stuck (the watchdog stops).
+_STUCK_S = 1.0
 # Re-send a little before the period is up, so timer latency never stretches a gap past it.
 _RESEND_FRACTION = 0.9
 _MIN_PREPEND_M = 0.01
@@ -78,8 +81,10 @@ class GuidanceService:
         telemetry: Telemetry | None = None,
         notifier: Notifier | None = None,
         clock: Callable[[], float] = time.monotonic,
+        hang: HangSwitch | None = None,
     ) -> None:
         self.config = config
+        self._hang = hang
         self.telemetry = telemetry
         self.notifier = notifier if notifier is not None else Notifier.from_environment()
         self.watchdog = WatchdogPolicy(self.notifier.watchdog_interval_s())
@@ -121,6 +126,7 @@ class GuidanceService:
         self._resend_timer: asyncio.TimerHandle | None = None
         self._pose_timer: asyncio.TimerHandle | None = None
         self._tasks: list[asyncio.Task[None]] = []
+        self._reader_busy_since: float | None = None
 
     # ------------------------------------------------------------------ life cycle
 
@@ -193,7 +199,12 @@ class GuidanceService:
             self._send_heartbeat()
             try:
                 while True:
-                    self._dispatch(await self.link.recv())
+                    msg = await self.link.recv()
+                    self._reader_busy_since = self.clock()
+                    if self._hang is not None:
+                        await self._hang.checkpoint()
+                    self._dispatch(msg)
+                    self._reader_busy_since = None
             except LinkClosedError as exc:
                 log.warning("link lost: %s", exc)
             if self._mission_client is not None:
@@ -361,7 +372,6 @@ class GuidanceService:
             self._control_step(sample)
         elif self.state is State.DONE and self._hold_point is None:
             self._hold_point = self._final_hold_point(sample)
-        self.watchdog.loop_alive(self.clock())
         self._publish_state(sample)
 
     def _control_step(self, sample: PoseSample) -> None:
@@ -566,6 +576,9 @@ class GuidanceService:
         while True:
             await asyncio.sleep(_SUPERVISE_PERIOD_S)
             now = self.clock()
+            busy_since = self._reader_busy_since
+            if busy_since is None or now - busy_since < _STUCK_S:
+                self.watchdog.loop_alive(now)  # the reader is waiting or working, not stuck
             self._update_state()
             if self.target is None or self.link is None:
                 continue
@@ -575,7 +588,6 @@ class GuidanceService:
             if self.config.autopilot.engage and self.state is State.READY:
                 self._request_engagement(now)
             if self.state not in ENGAGED_STATES:
-                self.watchdog.loop_alive(now)
                 self._publish_state(self.last_pose)
 
     def _request_engagement(self, now: float) -> None:
@@ -589,13 +601,10 @@ class GuidanceService:
             self._send(ardusub.arm(self.target))
 
     async def _watchdog_task(self) -> None:
+        """WATCHDOG=1 while the control loop is healthy (systemd restarts a hung one)."""
         interval_s = self.notifier.watchdog_interval_s()
-        if interval_s is None:
-            return
-        while True:
-            await asyncio.sleep(interval_s)
-            if self.watchdog.healthy(self.clock()):
-                self.notifier.watchdog()
+        if interval_s is not None:
+            await feed_watchdog(self.notifier, self.watchdog, interval_s, self.clock)
 
     # ------------------------------------------------------------------ mission
 

@@ -10,6 +10,7 @@ import sys
 
 from guidance.config import ServiceConfig, load_config
 from guidance.configfile import ConfigError
+from guidance.debughang import HangSwitch
 from guidance.service import GuidanceService
 from guidance.telemetry import Telemetry
 
@@ -25,6 +26,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument("--config", help="configuration file (default: config/guidance.toml)")
     parser.add_argument("--link", help="autopilot link URL, overrides [autopilot] link")
+    parser.add_argument(
+        "--debug-hang-signal",
+        action="store_true",
+        help="testing only: SIGUSR1 makes the control loop hang (to rehearse the watchdog)",
+    )
     parser.set_defaults(handler=main)
 
 
@@ -33,12 +39,16 @@ def load(args: argparse.Namespace) -> ServiceConfig:
     return config.with_link(args.link) if args.link else config
 
 
-async def serve(config: ServiceConfig) -> None:
+async def serve(config: ServiceConfig, debug_hang: bool = False) -> None:
     """Run the service until SIGINT or SIGTERM."""
-    telemetry = Telemetry.open(config.telemetry, log) if config.telemetry.enabled else None
-    service = GuidanceService(config, telemetry=telemetry)
-    stop = asyncio.Event()
     loop = asyncio.get_running_loop()
+    hang = None
+    if debug_hang:
+        hang = HangSwitch()
+        hang.install(loop)
+    telemetry = Telemetry.open(config.telemetry, log) if config.telemetry.enabled else None
+    service = GuidanceService(config, telemetry=telemetry, hang=hang)
+    stop = asyncio.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(signum, stop.set)
     loop.add_signal_handler(signal.SIGHUP, service.request_mission_download)
@@ -51,5 +61,5 @@ def main(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"guidance: configuration error: {exc}", file=sys.stderr)
         return 2
-    asyncio.run(serve(config))
+    asyncio.run(serve(config, debug_hang=args.debug_hang_signal))
     return 0

@@ -1,0 +1,216 @@
+"""End-to-end harness: the SITL stub and the guidance service as separate processes, a pilot
+(a ground station on the stub's other port) and the stub's own logs to judge by."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import signal
+import socket
+import sys
+import time
+from collections.abc import AsyncIterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from guidance.link import Link, MavMessage, open_link
+from guidance.link import mavlink_dialect as m
+from guidance.mission import MissionItem
+from guidance.mission_protocol import MissionClient
+from guidance.sitl_process import SitlProcess
+
+SPEEDUP = 4.0
+MANUAL, GUIDED = 19, 4
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+class Pilot:
+    """A ground station on the stub's second port: modes, arming, mission uploads."""
+
+    def __init__(self, link: Link) -> None:
+        self.link = link
+        self.missions = MissionClient(link, 1, 1)
+        self._acks: asyncio.Queue[MavMessage] = asyncio.Queue()
+        self._reader = asyncio.create_task(self._read())
+        self._beat = asyncio.create_task(self._heartbeat())
+
+    @classmethod
+    async def open(cls, port: int) -> Pilot:
+        return cls(await open_link(f"udpout:127.0.0.1:{port}", 255, 190))
+
+    async def _read(self) -> None:
+        while True:
+            msg = await self.link.recv()
+            if msg.get_type() == "COMMAND_ACK":
+                self._acks.put_nowait(msg)
+            else:
+                self.missions.handle(msg)
+
+    async def _heartbeat(self) -> None:
+        while True:
+            self.link.send(m.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+            await asyncio.sleep(0.5)
+
+    async def command(self, command: int, *params: float) -> int:
+        values = [*params, 0, 0, 0, 0, 0, 0, 0][:7]
+        while not self._acks.empty():
+            self._acks.get_nowait()
+        for _ in range(5):
+            self.link.send(m.MAVLink_command_long_message(1, 1, command, 0, *values))
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(1.0):
+                    while True:
+                        ack = await self._acks.get()
+                        if ack.command == command:
+                            return int(ack.result)
+        raise TimeoutError(f"no COMMAND_ACK for {command}")
+
+    async def set_mode(self, mode: int) -> None:
+        result = await self.command(m.MAV_CMD_DO_SET_MODE, 1, mode)
+        assert result == 0, f"mode {mode} refused ({result})"
+
+    async def engage(self) -> None:
+        await self.set_mode(GUIDED)
+        assert await self.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+
+    async def upload(self, items: Sequence[MissionItem]) -> None:
+        await self.missions.upload(items)
+
+    async def close(self) -> None:
+        for task in (self._reader, self._beat):
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        self.link.close()
+
+
+@dataclass
+class ServiceProcess:
+    process: asyncio.subprocess.Process
+    lines: list[tuple[float, str]] = field(default_factory=list)
+    _drain: asyncio.Task[None] | None = None
+
+    @classmethod
+    async def start(cls, config: Path) -> ServiceProcess:
+        process = await asyncio.create_subprocess_exec(
+            sys.executable,
+            "-m",
+            "guidance",
+            "run",
+            "--config",
+            str(config),
+            stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.STDOUT,
+        )
+        self = cls(process)
+        self._drain = asyncio.create_task(self._read())
+        return self
+
+    async def _read(self) -> None:
+        assert self.process.stdout is not None
+        while raw := await self.process.stdout.readline():
+            self.lines.append((time.time(), raw.decode(errors="replace").rstrip()))
+
+    def log_has(self, text: str) -> bool:
+        return any(text in line for _, line in self.lines)
+
+    def log_time(self, text: str) -> float | None:
+        return next((t for t, line in self.lines if text in line), None)
+
+    async def wait_log(self, text: str, timeout_s: float = 30.0) -> float:
+        deadline = time.monotonic() + timeout_s
+        while (found := self.log_time(text)) is None:
+            if self.process.returncode is not None or time.monotonic() > deadline:
+                log = "\n".join(line for _, line in self.lines[-40:])
+                raise AssertionError(f"service never logged {text!r}; last lines:\n{log}")
+            await asyncio.sleep(0.02)
+        return found
+
+    async def stop(self, signum: signal.Signals = signal.SIGTERM) -> tuple[int, float]:
+        """Signal the service; its exit code and how long it took to exit."""
+        if self.process.returncode is None:
+            self.process.send_signal(signum)
+        started = time.monotonic()
+        try:
+            await asyncio.wait_for(self.process.wait(), 10.0)
+        except TimeoutError:
+            self.process.kill()
+            await self.process.wait()
+        elapsed_s = time.monotonic() - started
+        if self._drain is not None:
+            await self._drain
+        return int(self.process.returncode or 0), elapsed_s
+
+
+@dataclass
+class Flight:
+    stub: SitlProcess
+    service: ServiceProcess
+    pilot: Pilot
+    track_log: Path
+    setpoint_log: Path
+
+    def setpoints(self, source_component: int = 191) -> list[dict[str, Any]]:
+        records = [json.loads(line) for line in self.setpoint_log.read_text().splitlines()]
+        return [r for r in records if r["source_component"] == source_component]
+
+    def track(self) -> list[dict[str, Any]]:
+        return [json.loads(line) for line in self.track_log.read_text().splitlines()]
+
+    def pause_poses(self) -> None:
+        self.stub.signal(signal.SIGUSR1)
+
+    def resume_poses(self) -> None:
+        self.stub.signal(signal.SIGUSR2)
+
+
+def service_config(tmp_path: Path, port: int, extra: str = "") -> Path:
+    path = tmp_path / "guidance.toml"
+    path.write_text(
+        f'[autopilot]\nlink = "udpout:127.0.0.1:{port}"\n'
+        "[telemetry]\nenabled = false\n"
+        f"{extra}"
+    )
+    return path
+
+
+@contextlib.asynccontextmanager
+async def flight(
+    tmp_path: Path,
+    scenario: str = "polyline",
+    service_toml: str = "",
+    stub_args: Sequence[str] = (),
+) -> AsyncIterator[Flight]:
+    """The stub with `scenario`, the service on it, a pilot on the stub's GCS port."""
+    companion, gcs = free_udp_port(), free_udp_port()
+    track_log, setpoint_log = tmp_path / "track.jsonl", tmp_path / "setpoints.jsonl"
+    stub_argv = [
+        "--scenario",
+        scenario,
+        "--speedup",
+        str(SPEEDUP),
+        "--link",
+        f"udpin:127.0.0.1:{companion}",
+        "--link",
+        f"udpin:127.0.0.1:{gcs}",
+        "--track-log",
+        str(track_log),
+        "--setpoint-log",
+        str(setpoint_log),
+        *stub_args,
+    ]
+    async with SitlProcess(stub_argv, log_path=tmp_path / "sitl.log") as stub:
+        service = await ServiceProcess.start(service_config(tmp_path, companion, service_toml))
+        pilot = await Pilot.open(gcs)
+        try:
+            yield Flight(stub, service, pilot, track_log, setpoint_log)
+        finally:
+            await pilot.close()
+            await service.stop()

@@ -1,0 +1,216 @@
+"""The service and the SITL stub as separate processes over real UDP on loopback.
+
+Everything is judged from the stub's own logs: the true track and every setpoint it
+received (with the wall time it arrived), so nothing here trusts the service's word.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from guidance.controllers import make_controller
+from guidance.limits import Limits
+from guidance.metrics import compute_metrics
+from guidance.mission import mission_items_from_local
+from guidance.path import ReferencePath
+from guidance.scenario import load_scenario
+from guidance.simulate import simulate
+from e2e_support import MANUAL, SPEEDUP, Flight, flight
+
+LIMIT_SURGE_M_S = 1.0
+LIMIT_YAW_RATE_RAD_S = math.radians(60.0)
+SETPOINT_PERIOD_S = 1.0 / 20.0
+# Scheduling latency a busy 2-core CI machine adds to a timer before a datagram leaves.
+SCHEDULING_SLACK_S = 0.03
+VELOCITY_MASK, HOLD_MASK = 1479, 1472
+FLOAT32_ROUNDING = 1.0 + 2.0**-23
+CONTROL_TICK_S = 1.0 / 50.0  # the default pose rate
+
+
+def velocity_setpoints(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [r for r in records if r["type_mask"] == VELOCITY_MASK]
+
+
+def is_zero(record: dict[str, Any]) -> bool:
+    return (
+        record["type_mask"] == VELOCITY_MASK and record["vx"] == 0.0 and record["yaw_rate"] == 0.0
+    )
+
+
+def distance_to(track_point: dict[str, Any], point: tuple[float, float]) -> float:
+    return math.hypot(track_point["x_m"] - point[0], track_point["y_m"] - point[1])
+
+
+async def engage_and_wait_tracking(f: Flight) -> None:
+    await f.service.wait_log("-> ready")
+    await f.pilot.engage()
+    await f.service.wait_log("ready -> tracking")
+
+
+async def wait_for(condition: Any, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        await asyncio.sleep(0.02)
+
+
+@pytest.mark.parametrize("scenario", ["polyline", "trapezoid"])
+async def test_paper_scenario_flown_through_mavlink(tmp_path: Path, scenario: str) -> None:
+    waypoints = load_scenario(scenario).waypoints_m
+    preset = "table1" if scenario == "polyline" else "table2"
+    async with flight(tmp_path, scenario, f'[controller]\npreset = "{preset}"\n') as f:
+        await engage_and_wait_tracking(f)
+        await f.service.wait_log("mission done", timeout_s=120.0)
+        await wait_for(lambda: any(r["type_mask"] == HOLD_MASK for r in f.setpoints()), 10, "hold")
+        await asyncio.sleep(1.0)  # hold a moment at the end
+        records = f.setpoints()
+    flown = velocity_setpoints(records)
+    assert len(flown) > 100
+    # Mission completed at the last waypoint: the true position, from the stub.
+    final = f.track()[-1]
+    assert distance_to(final, waypoints[-1]) <= 0.1
+    # Never a setpoint outside the limits (to the float32 rounding of the wire).
+    assert max(abs(r["vx"]) for r in flown) <= LIMIT_SURGE_M_S * FLOAT32_ROUNDING
+    assert max(abs(r["yaw_rate"]) for r in flown) <= LIMIT_YAW_RATE_RAD_S * FLOAT32_ROUNDING
+    # The stream never pauses longer than the minimum-rate period (wall time at the stub).
+    engaged = [r for r in records if r["wall_s"] >= flown[0]["wall_s"]]
+    gaps = [b["wall_s"] - a["wall_s"] for a, b in zip(engaged, engaged[1:], strict=False)]
+    print(f"{scenario}: {len(engaged)} setpoints, longest gap {max(gaps) * 1000:.1f} ms")
+    assert max(gaps) <= SETPOINT_PERIOD_S + SCHEDULING_SLACK_S
+    # Bio-inspired commands start at zero and are no less smooth over MAVLink than the
+    # controller is in continuous time (its own run on eq 2 at dt = 1 ms).
+    assert abs(flown[0]["vx"]) < 0.05 and abs(flown[0]["yaw_rate"]) < 0.05
+    surge_rate, yaw_accel = command_rates(flown)
+    fine = continuous_time_rates(scenario)
+    print(
+        f"{scenario}: peak |du/dt| {surge_rate:.2f} m/s2 (continuous {fine[0]:.2f}), "
+        f"peak |dr/dt| {yaw_accel:.1f} rad/s2 (continuous {fine[1]:.1f})"
+    )
+    assert surge_rate <= 1.3 * fine[0] + 0.5
+    assert yaw_accel <= 1.3 * fine[1] + 5.0
+
+
+def command_rates(flown: list[dict[str, Any]]) -> tuple[float, float]:
+    """Peak |du/dt| and |dr/dt| between successive distinct commands.
+
+    A command is computed on each pose, so successive distinct commands are one control
+    tick (1 / pose rate of vehicle time) apart; their arrival times at the stub jitter.
+    """
+    distinct = [flown[0]]
+    for record in flown[1:]:
+        last = distinct[-1]
+        if (record["vx"], record["yaw_rate"]) != (last["vx"], last["yaw_rate"]):
+            distinct.append(record)
+    surge, yaw = 0.0, 0.0
+    for a, b in zip(distinct, distinct[1:], strict=False):
+        dt_s = max(b["t_s"] - a["t_s"], CONTROL_TICK_S)
+        surge = max(surge, abs(b["vx"] - a["vx"]) / dt_s)
+        yaw = max(yaw, abs(b["yaw_rate"] - a["yaw_rate"]) / dt_s)
+    return surge, yaw
+
+
+def continuous_time_rates(scenario_name: str, controller: str = "bio") -> tuple[float, float]:
+    scenario = load_scenario(scenario_name)
+    start = scenario.start
+    path = ReferencePath([(start.x_m, start.y_m), *scenario.waypoints_m], scenario.speed_m_s)
+    limits = Limits(surge_max_m_s=LIMIT_SURGE_M_S, yaw_rate_max_rad_s=LIMIT_YAW_RATE_RAD_S)
+    trace = simulate(make_controller(controller, scenario.gains, limits), path, start, 0.001)
+    metrics = compute_metrics(trace)
+    return metrics.peak_surge_rate_m_s2, metrics.peak_yaw_accel_rad_s2
+
+
+async def test_plain_smc_jumps_where_bio_does_not(tmp_path: Path) -> None:
+    """The contrast that makes the smoothness assertion above meaningful."""
+    async with flight(tmp_path, "polyline", '[controller]\nname = "smc"\n') as f:
+        await engage_and_wait_tracking(f)
+        await f.service.wait_log("mission done", timeout_s=120.0)
+        flown = velocity_setpoints(f.setpoints())
+    surge_rate, yaw_accel = command_rates(flown)
+    bio = continuous_time_rates("polyline")
+    print(f"plain SMC over MAVLink: peak |du/dt| {surge_rate:.1f}, |dr/dt| {yaw_accel:.1f}")
+    assert surge_rate > 10 * bio[0]
+    assert yaw_accel > 2 * bio[1]
+
+
+async def test_pose_loss_commands_zero_then_resumes(tmp_path: Path) -> None:
+    async with flight(tmp_path) as f:
+        await engage_and_wait_tracking(f)
+        await asyncio.sleep(1.0)
+        paused_at = time.time()
+        f.pause_poses()
+        await f.service.wait_log("-> fault")
+        await asyncio.sleep(0.5)
+        records = f.setpoints()
+        first_zero = next(r for r in records if r["wall_s"] >= paused_at and is_zero(r))
+        latency_s = first_zero["wall_s"] - paused_at
+        print(f"pose stopped -> zero setpoint in {latency_s * 1000:.0f} ms")
+        assert latency_s <= 0.5 + SETPOINT_PERIOD_S + SCHEDULING_SLACK_S
+        # While faulted, only zero is sent, at the stream rate.
+        after = [r for r in records if r["wall_s"] > first_zero["wall_s"]]
+        assert after and all(is_zero(r) for r in after)
+        resumed_at = time.time()
+        f.resume_poses()
+        await f.service.wait_log("fault -> tracking")
+        await asyncio.sleep(1.0)
+        moving = [r for r in f.setpoints() if r["wall_s"] > resumed_at and not is_zero(r)]
+        assert len(moving) > 10
+
+
+async def test_mode_change_stops_setpoints_and_resume_starts_from_zero(tmp_path: Path) -> None:
+    async with flight(tmp_path) as f:
+        await engage_and_wait_tracking(f)
+        await asyncio.sleep(1.5)
+        await f.pilot.set_mode(MANUAL)
+        left_at = time.time()
+        # The service learns the mode from the autopilot's 1 Hz HEARTBEAT (sim time).
+        noticed_at = await f.service.wait_log("tracking -> ready")
+        assert noticed_at - left_at <= 1.0 / SPEEDUP + 0.5
+        await asyncio.sleep(1.0)
+        late = [r for r in f.setpoints() if r["wall_s"] > noticed_at]
+        assert late == [], f"{len(late)} setpoints after the service saw the pilot take over"
+        await f.pilot.set_mode(4)
+        back_at = time.time()
+        await f.service.wait_log("ready -> tracking", timeout_s=10)
+        await asyncio.sleep(0.5)
+        resumed = velocity_setpoints([r for r in f.setpoints() if r["wall_s"] > back_at])
+        assert len(resumed) > 5
+        assert abs(resumed[0]["vx"]) < 0.05 and abs(resumed[0]["yaw_rate"]) < 0.05
+
+
+async def test_mission_replaced_mid_run_and_malformed_rejected(tmp_path: Path) -> None:
+    scenario = load_scenario("polyline")
+    new_waypoints = ((2.0, 1.0), (4.0, 1.5), (5.0, 3.0))
+    async with flight(tmp_path) as f:
+        await engage_and_wait_tracking(f)
+        await asyncio.sleep(1.0)
+        await f.pilot.upload(mission_items_from_local(new_waypoints, scenario.origin))
+        await f.service.wait_log("new mission: 3 waypoints")
+        far = ((1.0, 1.0), (60000.0, 0.0))  # 60 km: beyond max_range_m
+        await f.pilot.upload(mission_items_from_local(far, scenario.origin))
+        await f.service.wait_log("mission rejected")
+        await f.service.wait_log("mission done", timeout_s=120.0)
+        await asyncio.sleep(1.0)
+        final = f.track()[-1]
+    assert distance_to(final, new_waypoints[-1]) <= 0.1
+    assert f.service.log_has("previous mission stays in force")
+
+
+async def test_sigterm_mid_mission_leaves_zero_on_the_wire(tmp_path: Path) -> None:
+    async with flight(tmp_path) as f:
+        await engage_and_wait_tracking(f)
+        await asyncio.sleep(1.5)
+        code, elapsed_s = await f.service.stop(signal.SIGTERM)
+        await asyncio.sleep(0.3)
+        records = f.setpoints()
+    print(f"SIGTERM -> exit {code} in {elapsed_s * 1000:.0f} ms")
+    assert code == 0
+    assert elapsed_s < 1.0
+    assert is_zero(records[-1])
+    assert any(not is_zero(r) for r in records)
