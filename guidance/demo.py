@@ -136,32 +136,34 @@ async def run_demo(options: DemoOptions) -> DemoResult:
         first[0] - scenario.start.x_m, first[1] - scenario.start.y_m
     )
     budget_s = 60.0 + 3.0 * length_m / config.controller.speed_m_s
-    async with SitlProcess(sitl_args, log_path=options.out_dir / "sitl.log"):
+    async with (
+        SitlProcess(sitl_args, log_path=options.out_dir / "sitl.log"),
+        GroundStation(gcs_url) as gcs,
+    ):
+        items = mission_items_from_local(scenario.waypoints_m, scenario.origin)
+        await gcs.upload_mission(items)
+        print(f"ground station: uploaded {len(items) - 1} waypoints")
         telemetry = Telemetry.open(config.telemetry, log) if config.telemetry.enabled else None
         service = GuidanceService(config, telemetry=telemetry)
         stop = asyncio.Event()
         service_task = asyncio.create_task(service.run(stop))
         try:
-            async with GroundStation(gcs_url) as gcs:
-                items = mission_items_from_local(scenario.waypoints_m, scenario.origin)
-                await gcs.upload_mission(items)
-                print(f"ground station: uploaded {len(items) - 1} waypoints")
-                await _until(
-                    lambda: (
-                        _same_points(service, scenario.waypoints_m) and service.state is State.READY
-                    ),
-                    30.0,
-                    "the service to load the mission",
-                )
-                await gcs.engage_guided()
-                print("ground station: GUIDED, armed; the service flies")
-                await _until(
-                    lambda: service.state is State.DONE,
-                    budget_s / options.speedup,
-                    "the mission to complete",
-                )
-                print("service: mission done; holding at the last waypoint")
-                await asyncio.sleep(1.0)
+            await _until(
+                lambda: (
+                    _same_points(service, scenario.waypoints_m) and service.state is State.READY
+                ),
+                30.0,
+                "the service to load the mission",
+            )
+            await gcs.engage_guided()
+            print("ground station: GUIDED, armed; the service flies")
+            await _until(
+                lambda: service.state is State.DONE,
+                budget_s / options.speedup,
+                "the mission to complete",
+            )
+            print("service: mission done; holding at the last waypoint")
+            await asyncio.sleep(1.0)
         finally:
             stop.set()
             await service_task

@@ -62,7 +62,8 @@ def summarise(
     waypoints_m: Sequence[tuple[float, float]],
     end_t_s: float | None = None,
 ) -> FlightSummary:
-    """Figures of the flight from the first velocity setpoint to `end_t_s` (or the end)."""
+    """Figures of the flight from the first velocity setpoint to `end_t_s` (or the end of
+    the track); the final error is that of the track's last sample."""
     flown = [s for s in setpoints if s.type_mask != 1472]
     if not flown or not track:
         raise ValueError("no velocity setpoints or no track: nothing was flown")
@@ -79,7 +80,7 @@ def summarise(
     settled = [
         path.distance_to_polyline_m(p.x_m, p.y_m) for p in during if p.t_s >= start_t_s + SETTLE_S
     ]
-    last = during[-1]
+    last = track[-1]  # where the vehicle ended up, holding at the last waypoint
     end_x, end_y = waypoints_m[-1]
     in_window = [s for s in flown if s.t_s <= stop_t_s]
     return FlightSummary(

@@ -623,7 +623,7 @@ class GuidanceService:
             except MissionError as exc:
                 if self._watcher is not None:
                     self._watcher.note_download_failed()
-                log.error("mission download failed: %s (retrying in %.0f s)", exc, _RETRY_S)
+                log.warning("mission download failed: %s (retrying in %.0f s)", exc, _RETRY_S)
                 self._event("mission_rejected", f"mission download failed: {exc}")
                 asyncio.get_running_loop().call_later(_RETRY_S, self._mission_trigger.set)
                 continue
