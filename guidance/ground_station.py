@@ -8,6 +8,7 @@ through MavlinkDirect, since MAVSDK cannot set a submarine's flight mode (DESIGN
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Sequence
 from types import TracebackType
 from typing import Any, Self
@@ -15,6 +16,7 @@ from typing import Any, Self
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+from mavsdk.logging import LogLevel, log_subscribe
 from mavsdk.plugins.mavlink_direct import MavlinkMessage
 from mavsdk.plugins.mission_raw import MissionItem as MavsdkMissionItem
 
@@ -23,6 +25,14 @@ from guidance.link import mavlink_dialect as m
 from guidance.mission import MissionItem
 
 _MAV_RESULT_ACCEPTED = 0
+_mavsdk_log = logging.getLogger("mavsdk")
+
+
+def _route_mavsdk_log(level: LogLevel, message: str, file: str | None, line: int) -> bool:
+    """MAVSDK's own log into Python logging: warnings and errors only (it is chatty)."""
+    if level >= LogLevel.WARN:
+        _mavsdk_log.log(logging.ERROR if level >= LogLevel.ERROR else logging.WARNING, message)
+    return True  # True: MAVSDK prints nothing itself
 
 
 class GroundStationError(RuntimeError):
@@ -39,6 +49,7 @@ class GroundStation:
         self._system: Any = None
 
     async def __aenter__(self) -> Self:
+        log_subscribe(_route_mavsdk_log)
         config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
         self._mavsdk = Mavsdk(config)
         await self._mavsdk.__aenter__()
