@@ -6,13 +6,16 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import sys
 from collections.abc import Sequence
 
 # Subcommand modules, in the order `guidance --help` lists them.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = ("run", "demo", "reproduce", "watch", "record", "plot", "router")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every subcommand, or with `only` that one (so `guidance run` does not
+    import the plotting and reproduction code: faster start-up on a small vehicle computer)."""
     parser = argparse.ArgumentParser(
         prog="guidance",
         description="Bio-inspired sliding-mode trajectory tracking for ArduSub vehicles.",
@@ -20,12 +23,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
-        importlib.import_module(f"guidance.commands.{name}").register(subparsers)
+        if only is None or name == only:
+            importlib.import_module(f"guidance.commands.{name}").register(subparsers)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    chosen = next((a for a in arguments if not a.startswith("-")), None)
+    args = build_parser(chosen if chosen in COMMAND_MODULES else None).parse_args(arguments)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",

@@ -172,6 +172,7 @@ class GuidanceService:
             self.link.close()
         if self.telemetry is not None:
             self.telemetry.close()
+        self.notifier.close()
 
     def request_mission_download(self) -> None:
         """Re-download the mission (SIGHUP)."""

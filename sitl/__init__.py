@@ -1,1 +1,21 @@
-"""A kinematic ArduSub-like MAVLink vehicle for tests, demos and rehearsals."""
+"""A kinematic ArduSub-like MAVLink vehicle for tests, demos and rehearsals.
+
+`SitlVehicle(SitlConfig(...))` runs it in process (`async with sim: ...`); the
+`guidance-sitl` command runs it as a process. See `sitl.server` and `config/sitl.toml`.
+"""
+
+from sitl.autopilot import VehicleState
+from sitl.config import SitlConfig, load_config
+from sitl.records import SetpointRecord, TrackSample
+from sitl.server import SitlVehicle
+from sitl.vehicle import ModelOptions
+
+__all__ = [
+    "ModelOptions",
+    "SetpointRecord",
+    "SitlConfig",
+    "SitlVehicle",
+    "TrackSample",
+    "VehicleState",
+    "load_config",
+]

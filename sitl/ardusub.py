@@ -1,0 +1,133 @@
+"""ArduSub's identity and fixed rules, as the stub reproduces them (DESIGN.md section 2).
+
+Flight modes and which of them need a position estimate, the HEARTBEAT `base_mode` flags,
+AUTOPILOT_VERSION's version word and capability bits, the arming magic numbers, and
+ArduSub's handling of a commanded yaw rate. Constants come from the pymavlink dialect where
+it has them. Pure: no I/O, no state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from guidance.link import mavlink_dialect as m
+
+
+@dataclass(frozen=True, slots=True)
+class FlightMode:
+    """One ArduSub flight mode: its `custom_mode` number and what it needs."""
+
+    number: int
+    name: str
+    needs_position: bool  # refused without a position estimate and an EKF origin
+    guided_flag: bool  # sets MAV_MODE_FLAG_GUIDED_ENABLED in HEARTBEAT.base_mode
+
+
+MODES: tuple[FlightMode, ...] = (
+    FlightMode(m.SUB_MODE_STABILIZE, "STABILIZE", False, False),
+    FlightMode(m.SUB_MODE_ACRO, "ACRO", False, False),
+    FlightMode(m.SUB_MODE_ALT_HOLD, "ALT_HOLD", False, False),
+    FlightMode(m.SUB_MODE_AUTO, "AUTO", True, True),
+    FlightMode(m.SUB_MODE_GUIDED, "GUIDED", True, True),
+    FlightMode(m.SUB_MODE_CIRCLE, "CIRCLE", True, True),
+    FlightMode(m.SUB_MODE_SURFACE, "SURFACE", False, False),
+    FlightMode(m.SUB_MODE_POSHOLD, "POSHOLD", True, True),
+    FlightMode(m.SUB_MODE_MANUAL, "MANUAL", False, False),
+    FlightMode(m.SUB_MODE_MOTORDETECT, "MOTOR_DETECT", False, False),
+    FlightMode(m.SUB_MODE_SURFTRAK, "SURFTRAK", False, False),
+)
+MODES_BY_NUMBER = {mode.number: mode for mode in MODES}
+MODES_BY_NAME = {mode.name: mode for mode in MODES}
+
+GUIDED = MODES_BY_NAME["GUIDED"]
+AUTO = MODES_BY_NAME["AUTO"]
+
+ARM_FORCE_MAGIC = 2989.0
+"""COMPONENT_ARM_DISARM param2 that skips the arming checks."""
+DISARM_FORCE_MAGIC = 21196.0
+"""COMPONENT_ARM_DISARM param2 that forces a disarm."""
+
+_BASE_MODE_DISARMED = (
+    m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    | m.MAV_MODE_FLAG_STABILIZE_ENABLED
+    | m.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+)  # 81, as ArduSub reports it
+
+SETPOINT_FRAMES = frozenset(
+    {
+        m.MAV_FRAME_LOCAL_NED,
+        m.MAV_FRAME_LOCAL_OFFSET_NED,
+        m.MAV_FRAME_BODY_NED,
+        m.MAV_FRAME_BODY_OFFSET_NED,
+        m.MAV_FRAME_BODY_FRD,
+    }
+)
+"""Frames ArduSub accepts in SET_POSITION_TARGET_LOCAL_NED; others are dropped silently."""
+BODY_FRAMES = frozenset({m.MAV_FRAME_BODY_NED, m.MAV_FRAME_BODY_OFFSET_NED, m.MAV_FRAME_BODY_FRD})
+"""Frames whose position and velocity are rotated by the yaw at receipt."""
+OFFSET_FRAMES = frozenset({m.MAV_FRAME_LOCAL_OFFSET_NED} | BODY_FRAMES)
+"""Frames whose position is an offset from the vehicle's current position."""
+
+YAW_RATE_CAP_DEG_S = 60
+"""ArduSub caps positive commanded yaw rates at 60 deg/s (DESIGN.md 2)."""
+
+CAPABILITIES = (
+    m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | m.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | m.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | m.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION
+    | m.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+)
+"""AUTOPILOT_VERSION.capabilities (MAVSDK needs MISSION_INT to use the _INT messages)."""
+
+
+def mode_by_name(name: str) -> FlightMode:
+    """A mode by its name (case-insensitive); KeyError lists the valid names."""
+    try:
+        return MODES_BY_NAME[name.upper()]
+    except KeyError:
+        raise KeyError(f"unknown mode {name!r} (one of {', '.join(MODES_BY_NAME)})") from None
+
+
+def base_mode(mode: FlightMode, armed: bool) -> int:
+    """HEARTBEAT.base_mode: 81 disarmed, +8 in AUTO/GUIDED/CIRCLE/POSHOLD, +128 armed."""
+    flags = int(_BASE_MODE_DISARMED)
+    if mode.guided_flag:
+        flags |= m.MAV_MODE_FLAG_GUIDED_ENABLED
+    if armed:
+        flags |= m.MAV_MODE_FLAG_SAFETY_ARMED
+    return flags
+
+
+def system_status(armed: bool) -> int:
+    """HEARTBEAT.system_status: STANDBY on the bench, ACTIVE when armed."""
+    return int(m.MAV_STATE_ACTIVE if armed else m.MAV_STATE_STANDBY)
+
+
+def flight_sw_version(version: str) -> int:
+    """AUTOPILOT_VERSION.flight_sw_version for "MAJOR.MINOR.PATCH", an official release.
+
+    ArduPilot packs it as major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE.
+    """
+    parts = version.split(".")
+    if len(parts) != 3 or not all(part.isdigit() and int(part) < 256 for part in parts):
+        raise ValueError(f"firmware version {version!r}: expected MAJOR.MINOR.PATCH")
+    major, minor, patch = (int(part) for part in parts)
+    return (major << 24) | (minor << 16) | (patch << 8) | int(m.FIRMWARE_VERSION_TYPE_OFFICIAL)
+
+
+def ardusub_yaw_rate(yaw_rate_rad_s: float) -> float:
+    """The yaw rate ArduSub actually flies for a commanded one (DESIGN.md 2, 2a).
+
+    The rate passes through whole degrees per second (truncated toward zero, so anything
+    below 1 deg/s does not turn at all) and positive rates are capped at 60 deg/s.
+    """
+    whole_deg_s = math.trunc(math.degrees(yaw_rate_rad_s))
+    return math.radians(min(whole_deg_s, YAW_RATE_CAP_DEG_S))

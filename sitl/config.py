@@ -1,0 +1,246 @@
+"""Configuration of the SITL stub: `config/sitl.toml` (every key documented there).
+
+`load_config(path)` reads a file with `guidance.configfile.Section`, so every problem names
+the file, the key and what is wrong, and unknown keys are rejected. Every key is optional;
+the defaults here are the ones the shipped file spells out. `shifted_links` applies
+`--instance N` the way ArduPilot's SITL does: every port + 10 N.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from guidance.configfile import Section, read_toml
+from guidance.geodesy import GeoPoint
+from guidance.kinematics import wrap_angle
+from guidance.link import LinkUrlError, parse_link_url
+from guidance.paths import CONFIG_DIR
+from guidance.types import Pose
+from sitl.ardusub import MODES_BY_NAME, flight_sw_version
+from sitl.telemetry import NoiseOptions
+from sitl.vehicle import ModelOptions
+
+DEFAULT_SITL_CONFIG = CONFIG_DIR / "sitl.toml"
+DEFAULT_LINKS = ("udpin:127.0.0.1:14551", "udpin:127.0.0.1:14550", "tcpin:127.0.0.1:5760")
+DEFAULT_ORIGIN = GeoPoint(-35.363261, 149.165230, 0.0)  # ArduPilot SITL's home (CMAC)
+DEFAULT_START = Pose(0.0, 0.0, 0.0)
+BODY_VELOCITY_MODES = ("at_receipt", "follows_heading")
+
+
+@dataclass(frozen=True)
+class SitlConfig:
+    """Everything a `SitlVehicle` needs; build one directly in tests."""
+
+    sysid: int = 1
+    compid: int = 1
+    firmware_version: str = "4.5.7"
+    links: tuple[str, ...] = DEFAULT_LINKS
+    instance: int = 0  # every port of `links` + 10 x instance, as ArduPilot's SITL
+    speedup: float = 1.0
+    track_rate_hz: float = 20.0
+    scenario: str = ""  # "", "polyline", "trapezoid" or a scenario file
+    start: Pose = DEFAULT_START  # used when no scenario is given
+    origin: GeoPoint = DEFAULT_ORIGIN  # used when no scenario is given
+    set_origin: bool = True  # False: no EKF origin until SET_GPS_GLOBAL_ORIGIN
+    initial_mode: str = "MANUAL"
+    mission_file: str = ""  # .plan or .waypoints to preload (wins over the scenario's)
+    gcs_streams: bool = False  # stream pose messages on every link without being asked
+    gcs_rate_hz: float = 10.0
+    heartbeat_hz: float = 1.0
+    sys_status_hz: float = 1.0
+    mission_current_hz: float = 1.0
+    model: ModelOptions = field(default_factory=ModelOptions)
+    body_velocity: str = "at_receipt"  # or "follows_heading" (the paper's eq 2)
+    ardusub_yaw_rate: bool = False
+    noise: NoiseOptions = field(default_factory=NoiseOptions)
+    prearm_fail: bool = False
+    mission_max_count: int = 655  # MISSION_COUNT limit, home included
+    mission_upload_timeout_s: float = 8.0
+    mission_resend_s: float = 1.0
+    mission_request_int: bool = False  # request upload items with MISSION_REQUEST_INT
+    track_log: str = ""  # JSON lines of the true pose
+    setpoint_log: str = ""  # JSON lines of every setpoint received
+
+
+def shifted_links(links: tuple[str, ...], instance: int) -> tuple[str, ...]:
+    """The links with every network port moved up by 10 x `instance` (port 0 stays 0)."""
+    if instance == 0:
+        return links
+    shifted = []
+    for url in links:
+        address = parse_link_url(url)
+        if address.scheme == "serial" or address.port == 0:
+            shifted.append(url)
+            continue
+        port = address.port + 10 * instance
+        if port > 65535:
+            raise LinkUrlError(f"link {url!r}: instance {instance} moves the port past 65535")
+        host = f"[{address.host}]" if ":" in address.host else address.host
+        shifted.append(f"{address.scheme}:{host}:{port}")
+    return tuple(shifted)
+
+
+def _links(section: Section) -> tuple[tuple[str, ...], int]:
+    urls = section.strings("urls", DEFAULT_LINKS)
+    if not urls:
+        raise section.error("urls", "at least one link is needed")
+    for index, url in enumerate(urls):
+        try:
+            parse_link_url(url)
+        except LinkUrlError as exc:
+            raise section.error(f"urls[{index}]", str(exc)) from None
+    instance = section.integer("instance", 0, min=0, max=100)
+    section.finish()
+    try:
+        shifted_links(urls, instance)
+    except LinkUrlError as exc:
+        raise section.error("instance", str(exc)) from None
+    return urls, instance
+
+
+def _optional_limit(section: Section, name: str) -> float:
+    """A limit where 0 means none."""
+    value = section.number(name, 0.0, min=0.0)
+    return math.inf if value == 0.0 else value
+
+
+def _model(model: Section, current: Section) -> ModelOptions:
+    defaults = ModelOptions()
+    speed = current.number("speed_m_s", 0.0, min=0.0)
+    direction = math.radians(current.number("direction_deg", 0.0))
+    current.finish()
+    options = ModelOptions(
+        surge_lag_s=model.number("surge_lag_s", 0.0, min=0.0),
+        yaw_rate_lag_s=model.number("yaw_rate_lag_s", 0.0, min=0.0),
+        max_speed_m_s=_optional_limit(model, "max_speed_m_s"),
+        max_yaw_rate_rad_s=math.radians(_optional_limit(model, "max_yaw_rate_deg_s")),
+        current_n_m_s=speed * math.cos(direction),
+        current_e_m_s=speed * math.sin(direction),
+        position_gain_1_s=model.number(
+            "position_gain_1_s", defaults.position_gain_1_s, positive=True
+        ),
+        position_speed_m_s=model.number(
+            "position_speed_m_s", defaults.position_speed_m_s, positive=True
+        ),
+        heading_gain_1_s=model.number("heading_gain_1_s", defaults.heading_gain_1_s, positive=True),
+        heading_rate_rad_s=math.radians(model.number("heading_rate_deg_s", 60.0, positive=True)),
+        velocity_timeout_s=model.number(
+            "velocity_timeout_s", defaults.velocity_timeout_s, positive=True
+        ),
+    )
+    return options
+
+
+def load_config(path: str | Path = DEFAULT_SITL_CONFIG) -> SitlConfig:
+    """Read and check a stub configuration file."""
+    file = str(path)
+    root = Section(read_toml(path), file)
+
+    identity = root.section("identity")
+    sysid = identity.integer("sysid", 1, min=1, max=255)
+    compid = identity.integer("compid", 1, min=1, max=255)
+    firmware = identity.string("firmware_version", "4.5.7")
+    try:
+        flight_sw_version(firmware)
+    except ValueError as exc:
+        raise identity.error("firmware_version", str(exc)) from None
+    identity.finish()
+
+    links, instance = _links(root.section("links"))
+
+    time = root.section("time")
+    speedup = time.number("speedup", 1.0, min=0.01, max=1000.0)
+    track_rate_hz = time.number("track_rate_hz", 20.0, min=0.1, max=1000.0)
+    time.finish()
+
+    start = root.section("start")
+    scenario = start.string("scenario", "")
+    pose = Pose(
+        start.number("x_m", 0.0),
+        start.number("y_m", 0.0),
+        wrap_angle(math.radians(start.number("yaw_deg", 0.0))),
+    )
+    origin = GeoPoint(
+        start.number("origin_lat_deg", DEFAULT_ORIGIN.lat_deg, min=-90.0, max=90.0),
+        start.number("origin_lon_deg", DEFAULT_ORIGIN.lon_deg, min=-180.0, max=180.0),
+        start.number("origin_alt_m", 0.0),
+    )
+    set_origin = start.boolean("set_origin", True)
+    initial_mode = start.string("mode", "MANUAL", choices=tuple(MODES_BY_NAME))
+    if MODES_BY_NAME[initial_mode].needs_position and not set_origin:
+        raise start.error("mode", f"{initial_mode} needs an EKF origin (set_origin = true)")
+    mission_file = start.string("mission_file", "")
+    start.finish()
+
+    streams = root.section("streams")
+    gcs_streams = streams.boolean("gcs_streams", False)
+    gcs_rate_hz = streams.number("gcs_rate_hz", 10.0, positive=True, max=1000.0)
+    heartbeat_hz = streams.number("heartbeat_hz", 1.0, positive=True, max=100.0)
+    sys_status_hz = streams.number("sys_status_hz", 1.0, min=0.0, max=100.0)
+    mission_current_hz = streams.number("mission_current_hz", 1.0, min=0.0, max=100.0)
+    streams.finish()
+
+    model_section = root.section("model")
+    model = _model(model_section, root.section("current"))
+    body_velocity = model_section.string("body_velocity", "at_receipt", choices=BODY_VELOCITY_MODES)
+    ardusub_yaw_rate = model_section.boolean("ardusub_yaw_rate", False)
+    model_section.finish()
+
+    noise_section = root.section("noise")
+    noise = NoiseOptions(
+        position_std_m=noise_section.number("position_std_m", 0.0, min=0.0),
+        heading_std_rad=math.radians(noise_section.number("heading_std_deg", 0.0, min=0.0)),
+        seed=noise_section.integer("seed", 1),
+    )
+    noise_section.finish()
+
+    arming = root.section("arming")
+    prearm_fail = arming.boolean("prearm_fail", False)
+    arming.finish()
+
+    mission = root.section("mission")
+    max_count = mission.integer("max_count", 655, min=1, max=65535)
+    upload_timeout_s = mission.number("upload_timeout_s", 8.0, positive=True)
+    resend_s = mission.number("resend_s", 1.0, positive=True)
+    request_int = mission.boolean("request_int", False)
+    mission.finish()
+
+    logs = root.section("logs")
+    track_log = logs.string("track_log", "")
+    setpoint_log = logs.string("setpoint_log", "")
+    logs.finish()
+    root.finish()
+
+    return SitlConfig(
+        sysid=sysid,
+        compid=compid,
+        firmware_version=firmware,
+        links=links,
+        instance=instance,
+        speedup=speedup,
+        track_rate_hz=track_rate_hz,
+        scenario=scenario,
+        start=pose,
+        origin=origin,
+        set_origin=set_origin,
+        initial_mode=initial_mode,
+        mission_file=mission_file,
+        gcs_streams=gcs_streams,
+        gcs_rate_hz=gcs_rate_hz,
+        heartbeat_hz=heartbeat_hz,
+        sys_status_hz=sys_status_hz,
+        mission_current_hz=mission_current_hz,
+        model=model,
+        body_velocity=body_velocity,
+        ardusub_yaw_rate=ardusub_yaw_rate,
+        noise=noise,
+        prearm_fail=prearm_fail,
+        mission_max_count=max_count,
+        mission_upload_timeout_s=upload_timeout_s,
+        mission_resend_s=resend_s,
+        mission_request_int=request_int,
+        track_log=track_log,
+        setpoint_log=setpoint_log,
+    )

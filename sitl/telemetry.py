@@ -1,0 +1,211 @@
+"""The messages the stub sends about itself, built from the autopilot's state.
+
+Identity (HEARTBEAT, SYS_STATUS, AUTOPILOT_VERSION), pose (ATTITUDE with yawspeed,
+LOCAL_POSITION_NED, GLOBAL_POSITION_INT), the EKF origin and home, and MISSION_CURRENT.
+Timestamps are simulation time since start. Reported position and heading carry optional
+Gaussian noise from a seeded generator; the truth stays in the model. LOCAL_POSITION_NED
+and GLOBAL_POSITION_INT exist only once an EKF origin is set, as on ArduSub; GPS_GLOBAL_ORIGIN
+and HOME_POSITION only once those are set. Pure: builds message objects, sends nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from guidance.geodesy import NedPoint, geo_to_ned, ned_to_geo
+from guidance.link import MavMessage
+from guidance.link import mavlink_dialect as m
+from sitl.ardusub import CAPABILITIES, base_mode, flight_sw_version, system_status
+from sitl.autopilot import Autopilot
+
+ATTITUDE = m.MAVLINK_MSG_ID_ATTITUDE
+LOCAL_POSITION_NED = m.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+GLOBAL_POSITION_INT = m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+POSE_MESSAGES = frozenset({ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT})
+"""The messages `pause_pose_streams` holds back."""
+
+DEFAULT_INTERVAL_S: dict[int, float] = {
+    m.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    m.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    ATTITUDE: 0.1,
+    LOCAL_POSITION_NED: 0.1,
+    GLOBAL_POSITION_INT: 0.1,
+    m.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    m.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 1.0,
+    m.MAVLINK_MSG_ID_HOME_POSITION: 1.0,
+    m.MAVLINK_MSG_ID_AUTOPILOT_VERSION: 1.0,
+}
+"""Every message the stub can send on request or as a stream, with the interval that
+SET_MESSAGE_INTERVAL's "default rate" (interval 0) selects."""
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseOptions:
+    position_std_m: float = 0.0
+    heading_std_rad: float = 0.0
+    seed: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class MissionStatus:
+    """What MISSION_CURRENT reports."""
+
+    seq: int
+    total: int  # mission items, home excluded (MAVLink: home is not counted)
+    state: int  # MISSION_STATE
+    mode: int  # 1 in a mission mode (AUTO), 2 suspended
+
+
+def _time_boot_ms(time_s: float) -> int:
+    return int(time_s * 1000.0) & 0xFFFFFFFF
+
+
+def _e7(degrees: float) -> int:
+    return round(degrees * 1e7)
+
+
+class TelemetryBuilder:
+    """Builds the stub's outgoing messages; owns the noise generator."""
+
+    def __init__(self, noise: NoiseOptions, firmware_version: str) -> None:
+        self.noise = noise
+        self._rng = random.Random(noise.seed)
+        self._sw_version = flight_sw_version(firmware_version)
+
+    def _noisy(self, std: float) -> float:
+        return self._rng.gauss(0.0, std) if std > 0.0 else 0.0
+
+    def build(self, message_id: int, ap: Autopilot, mission: MissionStatus) -> MavMessage | None:
+        """The message `message_id` now, or None if the vehicle has nothing to say."""
+        match message_id:
+            case m.MAVLINK_MSG_ID_HEARTBEAT:
+                return self.heartbeat(ap)
+            case m.MAVLINK_MSG_ID_SYS_STATUS:
+                return self.sys_status()
+            case m.MAVLINK_MSG_ID_ATTITUDE:
+                return self.attitude(ap)
+            case m.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+                return self.local_position(ap)
+            case m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+                return self.global_position(ap)
+            case m.MAVLINK_MSG_ID_MISSION_CURRENT:
+                return m.MAVLink_mission_current_message(
+                    mission.seq, mission.total, mission.state, mission.mode
+                )
+            case m.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+                return self.origin(ap)
+            case m.MAVLINK_MSG_ID_HOME_POSITION:
+                return self.home(ap)
+            case m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+                return self.autopilot_version()
+        return None
+
+    def heartbeat(self, ap: Autopilot) -> MavMessage:
+        return m.MAVLink_heartbeat_message(
+            m.MAV_TYPE_SUBMARINE,
+            m.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode(ap.mode, ap.armed),
+            ap.mode.number,
+            system_status(ap.armed),
+            3,
+        )
+
+    def sys_status(self) -> MavMessage:
+        sensors = (
+            m.MAV_SYS_STATUS_SENSOR_3D_GYRO
+            | m.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | m.MAV_SYS_STATUS_SENSOR_3D_MAG
+            | m.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            | m.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+            | m.MAV_SYS_STATUS_AHRS
+        )
+        return m.MAVLink_sys_status_message(
+            sensors, sensors, sensors, 100, 16000, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+
+    def autopilot_version(self) -> MavMessage:
+        return m.MAVLink_autopilot_version_message(
+            CAPABILITIES,
+            self._sw_version,
+            0,
+            0,
+            0,
+            [0] * 8,
+            [0] * 8,
+            [0] * 8,
+            0,
+            0,
+            0,
+            [0] * 18,
+        )
+
+    def attitude(self, ap: Autopilot) -> MavMessage:
+        yaw = math.remainder(
+            ap.model.pose.yaw_rad + self._noisy(self.noise.heading_std_rad), math.tau
+        )
+        return m.MAVLink_attitude_message(
+            _time_boot_ms(ap.time_s), 0.0, 0.0, yaw, 0.0, 0.0, ap.model.yaw_rate_rad_s
+        )
+
+    def _reported_position(self, ap: Autopilot) -> tuple[float, float]:
+        std = self.noise.position_std_m
+        return ap.model.pose.x_m + self._noisy(std), ap.model.pose.y_m + self._noisy(std)
+
+    def local_position(self, ap: Autopilot) -> MavMessage | None:
+        if ap.origin is None:
+            return None
+        north, east = self._reported_position(ap)
+        vn, ve = ap.model.ground_velocity_m_s
+        return m.MAVLink_local_position_ned_message(
+            _time_boot_ms(ap.time_s), north, east, 0.0, vn, ve, 0.0
+        )
+
+    def global_position(self, ap: Autopilot) -> MavMessage | None:
+        if ap.origin is None:
+            return None
+        north, east = self._reported_position(ap)
+        point = ned_to_geo(NedPoint(north, east, 0.0), ap.origin)
+        home_alt_m = ap.home.alt_m if ap.home is not None else ap.origin.alt_m
+        vn, ve = ap.model.ground_velocity_m_s
+        heading_deg = math.degrees(ap.model.pose.yaw_rad + self._noisy(self.noise.heading_std_rad))
+        return m.MAVLink_global_position_int_message(
+            _time_boot_ms(ap.time_s),
+            _e7(point.lat_deg),
+            _e7(point.lon_deg),
+            round(point.alt_m * 1000.0),
+            round((point.alt_m - home_alt_m) * 1000.0),
+            round(vn * 100.0),
+            round(ve * 100.0),
+            0,
+            round(heading_deg * 100.0) % 36000,
+        )
+
+    def origin(self, ap: Autopilot) -> MavMessage | None:
+        if ap.origin is None:
+            return None
+        return m.MAVLink_gps_global_origin_message(
+            _e7(ap.origin.lat_deg),
+            _e7(ap.origin.lon_deg),
+            round(ap.origin.alt_m * 1000.0),
+            int(ap.time_s * 1e6),
+        )
+
+    def home(self, ap: Autopilot) -> MavMessage | None:
+        if ap.home is None or ap.origin is None:
+            return None
+        local = geo_to_ned(ap.home, ap.origin)
+        return m.MAVLink_home_position_message(
+            _e7(ap.home.lat_deg),
+            _e7(ap.home.lon_deg),
+            round(ap.home.alt_m * 1000.0),
+            local.north_m,
+            local.east_m,
+            local.down_m,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            int(ap.time_s * 1e6),
+        )

@@ -1,0 +1,185 @@
+"""The stub's vehicle model: eq 2 integrated exactly, current, lags, limits, targets."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from guidance.types import Pose
+from sitl.vehicle import (
+    BodyVelocityTarget,
+    HeadingTarget,
+    ModelOptions,
+    PositionTarget,
+    VehicleModel,
+    VelocityTarget,
+    YawRateTarget,
+)
+
+
+def flying(pose: Pose, options: ModelOptions | None = None) -> VehicleModel:
+    model = VehicleModel(pose, options)
+    model.set_active(True)
+    return model
+
+
+def circle_point(start: Pose, surge: float, rate: float, t: float) -> tuple[float, float]:
+    radius = surge / rate
+    return (
+        start.x_m + radius * (math.sin(start.yaw_rad + rate * t) - math.sin(start.yaw_rad)),
+        start.y_m + radius * (math.cos(start.yaw_rad) - math.cos(start.yaw_rad + rate * t)),
+    )
+
+
+def test_constant_surge_and_yaw_rate_trace_the_exact_circle() -> None:
+    start = Pose(0.5, 0.0, 0.3)
+    surge, rate = 0.8, 0.25
+    model = flying(start, ModelOptions(velocity_timeout_s=1e9))
+    model.set_targets(BodyVelocityTarget(surge), YawRateTarget(rate))
+    radius = surge / rate
+    centre = (start.x_m - radius * math.sin(start.yaw_rad), start.y_m + radius * math.cos(0.3))
+    for step in range(1, 201):
+        model.advance(0.137)
+        t = 0.137 * step
+        x, y = circle_point(start, surge, rate, t)
+        assert model.pose.x_m == pytest.approx(x, abs=1e-9)
+        assert model.pose.y_m == pytest.approx(y, abs=1e-9)
+        assert math.hypot(model.pose.x_m - centre[0], model.pose.y_m - centre[1]) == pytest.approx(
+            radius, abs=1e-9
+        )
+        assert math.remainder(model.pose.yaw_rad - (0.3 + rate * t), math.tau) == pytest.approx(
+            0.0, abs=1e-9
+        )
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    surge=st.floats(-2.0, 2.0),
+    rate=st.floats(-2.0, 2.0),
+    cuts=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=8),
+)
+def test_the_result_does_not_depend_on_how_time_is_cut(
+    surge: float, rate: float, cuts: list[float]
+) -> None:
+    options = ModelOptions(velocity_timeout_s=1e9, current_n_m_s=0.1, current_e_m_s=-0.05)
+    whole = flying(Pose(1.0, 2.0, -0.4), options)
+    pieces = flying(Pose(1.0, 2.0, -0.4), options)
+    for model in (whole, pieces):
+        model.set_targets(BodyVelocityTarget(surge), YawRateTarget(rate))
+    total = sum(cuts)
+    whole.advance(total)
+    for cut in cuts:
+        pieces.advance(cut)
+    assert pieces.pose.x_m == pytest.approx(whole.pose.x_m, abs=1e-9)
+    assert pieces.pose.y_m == pytest.approx(whole.pose.y_m, abs=1e-9)
+    assert math.remainder(pieces.pose.yaw_rad - whole.pose.yaw_rad, math.tau) == pytest.approx(
+        0.0, abs=1e-9
+    )
+
+
+def test_a_current_drifts_the_ground_track_by_current_times_time() -> None:
+    start = Pose(0.0, 0.0, 0.0)
+    current_n, current_e = 0.05, -0.12
+    calm = flying(start, ModelOptions(velocity_timeout_s=1e9))
+    drifting = flying(start, ModelOptions(velocity_timeout_s=1e9, current_n_m_s=current_n,
+                                          current_e_m_s=current_e))  # fmt: skip
+    for model in (calm, drifting):
+        model.set_targets(BodyVelocityTarget(0.5), YawRateTarget(0.4))
+    for step in range(1, 51):
+        calm.advance(0.3)
+        drifting.advance(0.3)
+        t = 0.3 * step
+        assert drifting.pose.x_m - calm.pose.x_m == pytest.approx(current_n * t, abs=1e-9)
+        assert drifting.pose.y_m - calm.pose.y_m == pytest.approx(current_e * t, abs=1e-9)
+        assert drifting.pose.yaw_rad == pytest.approx(calm.pose.yaw_rad, abs=1e-12)
+    assert drifting.ground_velocity_m_s[0] == pytest.approx(calm.ground_velocity_m_s[0] + current_n)
+
+
+def test_a_north_east_velocity_goes_straight_while_the_vehicle_turns() -> None:
+    model = flying(Pose(0.0, 0.0, 0.0), ModelOptions(velocity_timeout_s=1e9))
+    model.set_targets(VelocityTarget(0.0, 1.0), YawRateTarget(1.0))
+    model.advance(2.0)
+    assert model.pose.x_m == pytest.approx(0.0, abs=1e-12)
+    assert model.pose.y_m == pytest.approx(2.0)
+    assert model.pose.yaw_rad == pytest.approx(2.0)
+
+
+def test_velocity_expires_after_the_timeout_but_the_yaw_rate_persists() -> None:
+    model = flying(Pose(0.0, 0.0, 0.0))
+    model.set_targets(VelocityTarget(0.5, 0.0), YawRateTarget(0.2))
+    model.advance(2.9)
+    assert model.velocity_n_m_s == pytest.approx(0.5)
+    model.advance(2.1)  # 5 s after the setpoint
+    assert model.pose.x_m == pytest.approx(0.5 * 3.0, abs=1e-9)
+    assert model.velocity_n_m_s == 0.0
+    assert model.yaw_rate_rad_s == pytest.approx(0.2)
+    assert model.pose.yaw_rad == pytest.approx(0.2 * 5.0)
+
+
+def test_an_inactive_vehicle_does_not_move() -> None:
+    model = VehicleModel(Pose(1.0, 1.0, 1.0), ModelOptions(current_n_m_s=0.3))
+    model.set_targets(VelocityTarget(1.0, 1.0), YawRateTarget(1.0))
+    model.advance(10.0)
+    assert model.pose == Pose(1.0, 1.0, 1.0)
+    assert model.ground_velocity_m_s == (0.0, 0.0)
+
+
+def test_position_target_is_reached_at_bounded_speed_and_held_against_a_current() -> None:
+    options = ModelOptions(position_speed_m_s=0.4, current_n_m_s=0.1, current_e_m_s=0.05)
+    model = flying(Pose(0.0, 0.0, 0.0), options)
+    model.set_targets(PositionTarget(3.0, 4.0), YawRateTarget(0.0))
+    last = model.pose
+    for _ in range(300):
+        model.advance(0.1)
+        moved = math.hypot(model.pose.x_m - last.x_m, model.pose.y_m - last.y_m)
+        assert moved / 0.1 <= 0.4 + math.hypot(0.1, 0.05) + 1e-9
+        last = model.pose
+    assert math.hypot(model.pose.x_m - 3.0, model.pose.y_m - 4.0) < 1e-3
+
+
+def test_position_target_with_velocity_moves_until_the_timeout() -> None:
+    model = flying(Pose(0.0, 0.0, 0.0))
+    model.set_targets(PositionTarget(0.0, 0.0, 0.2, 0.0), YawRateTarget(0.0))
+    model.advance(20.0)
+    # The target moved 0.2 m/s for 3 s, then stopped; the vehicle holds it.
+    assert model.pose.x_m == pytest.approx(0.6, abs=1e-3)
+
+
+def test_heading_target_turns_at_the_slew_rate_and_stops() -> None:
+    model = flying(Pose(0.0, 0.0, 0.0))
+    model.set_targets(PositionTarget(0.0, 0.0), HeadingTarget(math.radians(90), math.radians(30)))
+    model.advance(1.0)
+    assert model.pose.yaw_rad == pytest.approx(math.radians(30), abs=1e-6)
+    model.advance(10.0)
+    assert model.pose.yaw_rad == pytest.approx(math.radians(90), abs=1e-4)
+
+
+def test_lags_follow_a_first_order_response_and_limits_cap() -> None:
+    options = ModelOptions(
+        surge_lag_s=0.2, yaw_rate_lag_s=0.25, max_speed_m_s=0.7, velocity_timeout_s=1e9
+    )
+    model = flying(Pose(0.0, 0.0, 0.0), options)
+    model.set_targets(BodyVelocityTarget(1.0), YawRateTarget(1.0))
+    model.advance(0.25)
+    assert model.yaw_rate_rad_s == pytest.approx(1.0 - math.exp(-1.0), abs=1e-9)
+    straight = flying(Pose(0.0, 0.0, 0.0), options)
+    straight.set_targets(BodyVelocityTarget(1.0), YawRateTarget(0.0))
+    straight.advance(0.2)
+    assert straight.velocity_n_m_s == pytest.approx(0.7 * (1.0 - math.exp(-1.0)), abs=1e-9)
+    straight.advance(5.0)
+    assert straight.velocity_n_m_s == pytest.approx(0.7, abs=1e-6)  # asked 1, tops out at 0.7
+    capped = flying(Pose(0.0, 0.0, 0.0), ModelOptions(max_yaw_rate_rad_s=0.5))
+    capped.set_targets(VelocityTarget(0.0, 0.0), YawRateTarget(-2.0))
+    capped.advance(1.0)
+    assert capped.pose.yaw_rad == pytest.approx(-0.5)
+
+
+@pytest.mark.parametrize("dt", [-1.0, math.nan, math.inf])
+def test_advance_refuses_bad_time_steps(dt: float) -> None:
+    model = flying(Pose(0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="dt_s"):
+        model.advance(dt)
+    assert model.time_s == 0.0
