@@ -172,12 +172,17 @@ class Flight:
 
 
 def service_config(tmp_path: Path, port: int, extra: str = "") -> Path:
+    """The service's configuration: its link to the stub, no telemetry, plus `extra` (whose
+    own [autopilot] or [telemetry] table, if any, is merged)."""
+    link = f'link = "udpout:127.0.0.1:{port}"\n'
+    if "[autopilot]\n" in extra:
+        extra = extra.replace("[autopilot]\n", f"[autopilot]\n{link}")
+    else:
+        extra = f"[autopilot]\n{link}{extra}"
+    if "[telemetry]\n" not in extra:
+        extra += "[telemetry]\nenabled = false\n"
     path = tmp_path / "guidance.toml"
-    path.write_text(
-        f'[autopilot]\nlink = "udpout:127.0.0.1:{port}"\n'
-        "[telemetry]\nenabled = false\n"
-        f"{extra}"
-    )
+    path.write_text(extra)
     return path
 
 

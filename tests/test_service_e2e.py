@@ -7,6 +7,7 @@ received (with the wall time it arrived), so nothing here trusts the service's w
 from __future__ import annotations
 
 import asyncio
+import itertools
 import math
 import signal
 import time
@@ -14,15 +15,16 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from e2e_support import MANUAL, SPEEDUP, Flight, flight
 
 from guidance.controllers import make_controller
 from guidance.limits import Limits
+from guidance.link import mavlink_dialect as m
 from guidance.metrics import compute_metrics
 from guidance.mission import mission_items_from_local
 from guidance.path import ReferencePath
 from guidance.scenario import load_scenario
 from guidance.simulate import simulate
-from e2e_support import MANUAL, SPEEDUP, Flight, flight
 
 LIMIT_SURGE_M_S = 1.0
 LIMIT_YAW_RATE_RAD_S = math.radians(60.0)
@@ -81,7 +83,7 @@ async def test_paper_scenario_flown_through_mavlink(tmp_path: Path, scenario: st
     assert max(abs(r["yaw_rate"]) for r in flown) <= LIMIT_YAW_RATE_RAD_S * FLOAT32_ROUNDING
     # The stream never pauses longer than the minimum-rate period (wall time at the stub).
     engaged = [r for r in records if r["wall_s"] >= flown[0]["wall_s"]]
-    gaps = [b["wall_s"] - a["wall_s"] for a, b in zip(engaged, engaged[1:], strict=False)]
+    gaps = [b["wall_s"] - a["wall_s"] for a, b in itertools.pairwise(engaged)]
     print(f"{scenario}: {len(engaged)} setpoints, longest gap {max(gaps) * 1000:.1f} ms")
     assert max(gaps) <= SETPOINT_PERIOD_S + SCHEDULING_SLACK_S
     # Bio-inspired commands start at zero and are no less smooth over MAVLink than the
@@ -109,7 +111,7 @@ def command_rates(flown: list[dict[str, Any]]) -> tuple[float, float]:
         if (record["vx"], record["yaw_rate"]) != (last["vx"], last["yaw_rate"]):
             distinct.append(record)
     surge, yaw = 0.0, 0.0
-    for a, b in zip(distinct, distinct[1:], strict=False):
+    for a, b in itertools.pairwise(distinct):
         dt_s = max(b["t_s"] - a["t_s"], CONTROL_TICK_S)
         surge = max(surge, abs(b["vx"] - a["vx"]) / dt_s)
         yaw = max(yaw, abs(b["yaw_rate"] - a["yaw_rate"]) / dt_s)
@@ -214,3 +216,37 @@ async def test_sigterm_mid_mission_leaves_zero_on_the_wire(tmp_path: Path) -> No
     assert elapsed_s < 1.0
     assert is_zero(records[-1])
     assert any(not is_zero(r) for r in records)
+
+
+async def test_engage_option_switches_to_guided_and_arms(tmp_path: Path) -> None:
+    async with flight(tmp_path, service_toml="[autopilot]\nengage = true\n") as f:
+        await f.service.wait_log("ready -> tracking", timeout_s=30.0)
+        await f.service.wait_log("mission done", timeout_s=120.0)
+        assert f.service.log_has("autopilot mode 4, armed")
+
+
+async def test_waits_for_the_ekf_origin(tmp_path: Path) -> None:
+    scenario = load_scenario("polyline")
+    async with flight(tmp_path, stub_args=["--no-origin"]) as f:
+        await f.service.wait_log("waits for the EKF origin")
+        await asyncio.sleep(1.0)
+        assert not f.service.log_has("-> ready")
+        origin = scenario.origin
+        f.pilot.link.send(
+            m.MAVLink_set_gps_global_origin_message(
+                1, round(origin.lat_deg * 1e7), round(origin.lon_deg * 1e7), 0
+            )
+        )
+        await f.service.wait_log("-> ready", timeout_s=15.0)
+        await f.pilot.engage()
+        await f.service.wait_log("ready -> tracking")
+
+
+async def test_end_action_zero_sends_zero_instead_of_holding(tmp_path: Path) -> None:
+    async with flight(tmp_path, service_toml='[mission]\nend_action = "zero"\n') as f:
+        await engage_and_wait_tracking(f)
+        done_at = await f.service.wait_log("mission done", timeout_s=120.0)
+        await asyncio.sleep(0.5)
+        after = [r for r in f.setpoints() if r["wall_s"] > done_at + 0.05]
+    assert after and all(is_zero(r) for r in after)
+    assert not any(r["type_mask"] == HOLD_MASK for r in after)
