@@ -12,13 +12,16 @@ import math
 
 from guidance.types import Pose
 
-_SMALL_TURN_RAD = 1e-9
-
 
 def wrap_angle(angle_rad: float) -> float:
     """Wrap an angle to (-pi, pi]."""
     wrapped = math.remainder(angle_rad, math.tau)
     return math.pi if wrapped == -math.pi else wrapped
+
+
+def _sinc(x: float) -> float:
+    """sin(x) / x, exact to rounding near 0."""
+    return 1.0 - x * x / 6.0 if abs(x) < 1e-4 else math.sin(x) / x
 
 
 def propagate(
@@ -29,20 +32,17 @@ def propagate(
     current_n_m_s: float = 0.0,
     current_e_m_s: float = 0.0,
 ) -> Pose:
-    """Advance eq 2 by `dt_s` with surge and yaw rate held (exact arc integration)."""
+    """Advance eq 2 by `dt_s` with surge and yaw rate held (exact arc integration).
+
+    The arc's chord has length `u dt sinc(dpsi / 2)` and points along the mean heading
+    `psi + dpsi / 2`; written so, the formula is well conditioned for any turn, including
+    the nearly straight ones where the radius `u / r` is huge.
+    """
     dyaw = yaw_rate_rad_s * dt_s
-    yaw0 = pose.yaw_rad
-    if abs(dyaw) < _SMALL_TURN_RAD:
-        # Second-order expansion of the arc: exact to rounding for tiny turns.
-        mid = yaw0 + 0.5 * dyaw
-        dx = surge_m_s * dt_s * math.cos(mid)
-        dy = surge_m_s * dt_s * math.sin(mid)
-    else:
-        radius = surge_m_s / yaw_rate_rad_s
-        dx = radius * (math.sin(yaw0 + dyaw) - math.sin(yaw0))
-        dy = radius * (math.cos(yaw0) - math.cos(yaw0 + dyaw))
+    chord_m = surge_m_s * dt_s * _sinc(0.5 * dyaw)
+    mid = pose.yaw_rad + 0.5 * dyaw
     return Pose(
-        pose.x_m + dx + current_n_m_s * dt_s,
-        pose.y_m + dy + current_e_m_s * dt_s,
-        wrap_angle(yaw0 + dyaw),
+        pose.x_m + chord_m * math.cos(mid) + current_n_m_s * dt_s,
+        pose.y_m + chord_m * math.sin(mid) + current_e_m_s * dt_s,
+        wrap_angle(pose.yaw_rad + dyaw),
     )

@@ -12,6 +12,7 @@ import sys
 import time
 from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -117,6 +118,14 @@ class ServiceProcess:
         assert self.process.stdout is not None
         while raw := await self.process.stdout.readline():
             self.lines.append((time.time(), raw.decode(errors="replace").rstrip()))
+
+    def stamped_at(self, text: str) -> float | None:
+        """The service's own timestamp (its log's asctime) of the first line with `text`."""
+        line = next((line for _, line in self.lines if text in line), None)
+        if line is None:
+            return None
+        stamp = datetime.strptime(line[:23], "%Y-%m-%d %H:%M:%S,%f")
+        return stamp.timestamp()
 
     def log_has(self, text: str) -> bool:
         return any(text in line for _, line in self.lines)

@@ -34,6 +34,7 @@ SCHEDULING_SLACK_S = 0.03
 VELOCITY_MASK, HOLD_MASK = 1479, 1472
 FLOAT32_ROUNDING = 1.0 + 2.0**-23
 CONTROL_TICK_S = 1.0 / 50.0  # the default pose rate
+IN_FLIGHT_S = 0.02  # a datagram sent just before a state change may arrive this much later
 
 
 def velocity_setpoints(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -172,10 +173,13 @@ async def test_mode_change_stops_setpoints_and_resume_starts_from_zero(tmp_path:
         await f.pilot.set_mode(MANUAL)
         left_at = time.time()
         # The service learns the mode from the autopilot's 1 Hz HEARTBEAT (sim time).
-        noticed_at = await f.service.wait_log("tracking -> ready")
+        await f.service.wait_log("tracking -> ready")
+        noticed_at = f.service.stamped_at("tracking -> ready")
+        assert noticed_at is not None
         assert noticed_at - left_at <= 1.0 / SPEEDUP + 0.5
         await asyncio.sleep(1.0)
-        late = [r for r in f.setpoints() if r["wall_s"] > noticed_at]
+        # Nothing sent after the service saw it (allowing a datagram already on its way).
+        late = [r for r in f.setpoints() if r["wall_s"] > noticed_at + IN_FLIGHT_S]
         assert late == [], f"{len(late)} setpoints after the service saw the pilot take over"
         await f.pilot.set_mode(4)
         back_at = time.time()
