@@ -581,6 +581,8 @@ class GuidanceService:
             if busy_since is None or now - busy_since < _STUCK_S:
                 self.watchdog.loop_alive(now)  # the reader is waiting or working, not stuck
             self._update_state()
+            if self.state not in ENGAGED_STATES:
+                self._publish_state(self.last_pose)  # engaged: published on every pose
             if self.target is None or self.link is None:
                 continue
             streams_stale = now - self._last_pose_wall > _STREAM_STALE_S or self.origin is None
@@ -588,8 +590,6 @@ class GuidanceService:
                 self._request_streams()
             if self.config.autopilot.engage and self.state is State.READY:
                 self._request_engagement(now)
-            if self.state not in ENGAGED_STATES:
-                self._publish_state(self.last_pose)
 
     def _request_engagement(self, now: float) -> None:
         assert self.target is not None
@@ -714,7 +714,7 @@ class GuidanceService:
             return
         origin = self.origin
         ned = [
-            (north, east, depth)
+            (north, east, depth if math.isfinite(depth) else None)
             for (north, east), depth in zip(mission.waypoints_m, mission.depths_m, strict=True)
         ]
         self.telemetry.mission(
@@ -722,7 +722,7 @@ class GuidanceService:
                 "waypoints_ned_m": [list(p) for p in ned],
                 "waypoints_global": [
                     [g.lat_deg, g.lon_deg, g.alt_m]
-                    for g in (ned_to_geo(NedPoint(*p), origin) for p in ned)
+                    for g in (ned_to_geo(NedPoint(n, e, d or 0.0), origin) for n, e, d in ned)
                 ],
                 "leg_speeds_m_s": list(mission.leg_speeds(self.config.controller.speed_m_s)),
                 "skipped_items": list(mission.skipped),

@@ -1,0 +1,81 @@
+"""`guidance record FILE`: write the telemetry to a JSON-lines recording until stopped.
+
+Every sample is written as it arrives, valid or not, liveliness included (format in
+`guidance.recording` and docs/telemetry.md). SIGINT or SIGTERM (or `--duration`) stops it;
+it exits 0 and says how many samples it wrote.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import sys
+
+from guidance.recording import RecordingError, RecordingWriter
+from guidance.telemetry_client import (
+    TelemetrySubscription,
+    add_subscriber_arguments,
+    run_tool,
+)
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "record",
+        help="record the vehicles' telemetry to a JSON-lines file",
+        description="Write every telemetry sample to FILE (JSON lines) until Ctrl-C / SIGTERM.",
+    )
+    parser.add_argument("file", metavar="FILE", help="recording to write")
+    parser.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="stop after S seconds (default: run until stopped)",
+    )
+    add_subscriber_arguments(parser)
+    parser.set_defaults(handler=main)
+
+
+async def record(
+    subscription: TelemetrySubscription,
+    writer: RecordingWriter,
+    duration_s: float | None,
+    stop: asyncio.Event,
+) -> None:
+    """Write samples until `stop` is set or `duration_s` elapses."""
+
+    async def write_all() -> None:
+        while True:
+            writer.write(await subscription.next())
+
+    writing = asyncio.create_task(write_all())
+    try:
+        await asyncio.wait_for(stop.wait(), duration_s)
+    except TimeoutError:
+        pass
+    finally:
+        writing.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await writing
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.duration is not None and not args.duration > 0:
+        print("guidance record: --duration must be greater than 0", file=sys.stderr)
+        return 2
+
+    async def body(subscription: TelemetrySubscription, stop: asyncio.Event) -> int:
+        try:
+            writer = RecordingWriter(args.file, args.prefix, overwrite=args.force)
+        except RecordingError as exc:
+            print(f"guidance record: {exc}", file=sys.stderr)
+            return 2
+        with writer:
+            print(f"guidance record: recording to {args.file}; Ctrl-C stops", file=sys.stderr)
+            await record(subscription, writer, args.duration, stop)
+        print(f"guidance record: wrote {writer.count} samples to {args.file}", file=sys.stderr)
+        return 0
+
+    return run_tool(args, "record", body)

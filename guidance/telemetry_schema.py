@@ -1,0 +1,352 @@
+"""The telemetry schema: what each message kind carries, and a validator for it.
+
+Every telemetry message is one JSON object (UTF-8) published under
+`<prefix>/<vehicle>/guidance/<kind>`, kind one of `KINDS`. It holds the envelope fields
+(`ENVELOPE`: schema version, vehicle, wall-clock stamp, per-kind sequence number) and the
+fields of its kind (`FIELDS[kind]`). Units are in the field names (`_m`, `_rad`, `_m_s`,
+`_rad_s`, `_s`, `_deg`); local positions are NED metres from the EKF origin (x north,
+y east, yaw from north, clockwise). The neuron activities `v_vx` ... `v_spsi` keep the
+paper's symbols (V_v, V_s of eqs 14-18).
+
+Every field is present in every message; a field marked nullable is `null` when its value
+does not exist (no pose before the autopilot is heard, no virtual point for plain SMC).
+Unknown fields are errors, except in events, which may carry extra flat fields
+(`EVENT_EXTRA_RULE`). Integers follow JSON Schema: a number with no fractional part (`2` or
+`2.0`). `validate(kind, message)` lists every problem; an empty list means the message
+conforms. `schema_markdown()` renders the tables that `docs/telemetry.md` carries.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from enum import Enum
+
+SCHEMA_VERSION = 1
+
+KINDS = ("state", "setpoint", "mission", "event")
+
+STATES = (
+    "waiting_for_autopilot",
+    "waiting_for_mission",
+    "ready",
+    "tracking",
+    "done",
+    "fault",
+)
+
+_IDENTIFIER = re.compile(r"^[a-z][a-z0-9_]*$")
+
+EVENT_EXTRA_RULE = (
+    "Events may carry further fields: lower-case snake_case names (units in the name), "
+    "each a string, number, boolean, null or an array of those."
+)
+
+
+class FieldType(Enum):
+    """JSON shapes a field can take; the value is how the documentation names it."""
+
+    NUMBER = "number"
+    INTEGER = "integer"
+    STRING = "string"
+    NUMBERS = "array of numbers"
+    STRINGS = "array of strings"
+    POINT = "[number, number, number or null]"
+    POINTS = "array of [number, number, number or null]"
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a message. `minimum`/`maximum` bound numbers and integers; `choices`
+    restricts a string; `pattern` is a regular expression a string must match; `optional`
+    fields may be left out (only in events)."""
+
+    name: str
+    type: FieldType
+    description: str
+    nullable: bool = False
+    optional: bool = False
+    choices: tuple[str, ...] = ()
+    pattern: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
+
+
+NUM, INT, STR = FieldType.NUMBER, FieldType.INTEGER, FieldType.STRING
+
+ENVELOPE: tuple[Field, ...] = (
+    Field("schema_version", INT, f"Schema version, {SCHEMA_VERSION} for this document.", minimum=1),
+    Field("vehicle", STR, "Vehicle name, the key chunk after the prefix."),
+    Field(
+        "stamp_unix_s", NUM, "Wall-clock time of publication, seconds since 1970 (UTC).", minimum=0
+    ),
+    Field("seq", INT, "Sequence number per kind, from 0 when the service starts.", minimum=0),
+)
+
+_STATE: tuple[Field, ...] = (
+    Field("t_s", NUM, "Service time of the pose sample (monotonic).", nullable=True),
+    Field("state", STR, "Service state.", choices=STATES),
+    Field("controller", STR, "Controller in use, e.g. `smc` or `bio`."),
+    Field("fault", STR, "Why the service is in `fault`.", nullable=True),
+    Field("x_m", NUM, "Vehicle north position.", nullable=True),
+    Field("y_m", NUM, "Vehicle east position.", nullable=True),
+    Field("yaw_rad", NUM, "Vehicle yaw, from north, clockwise.", nullable=True),
+    Field("reference_x_m", NUM, "Reference point on the mission path, north.", nullable=True),
+    Field("reference_y_m", NUM, "Reference point, east.", nullable=True),
+    Field("reference_yaw_rad", NUM, "Reference heading (the current leg's).", nullable=True),
+    Field("virtual_x_m", NUM, "Virtual trajectory point (eq 16), north.", nullable=True),
+    Field("virtual_y_m", NUM, "Virtual trajectory point, east.", nullable=True),
+    Field("virtual_yaw_rad", NUM, "Virtual trajectory heading.", nullable=True),
+    Field("error_x_m", NUM, "Body-frame error along the vehicle's axis (eq 4).", nullable=True),
+    Field("error_y_m", NUM, "Body-frame error across the vehicle's axis (eq 4).", nullable=True),
+    Field("error_yaw_rad", NUM, "Heading error, wrapped to (-pi, pi] (eq 4).", nullable=True),
+    Field("v_vx", NUM, "Layer-1 output V_vx: the virtual point's north rate, m/s.", nullable=True),
+    Field("v_vy", NUM, "Layer-1 output V_vy: the virtual point's east rate, m/s.", nullable=True),
+    Field("v_vpsi", NUM, "Layer-1 output V_vpsi: the virtual yaw rate, rad/s.", nullable=True),
+    Field("v_sx", NUM, "Layer-2 output V_sx, in place of e_x in eq 18, m.", nullable=True),
+    Field("v_sy", NUM, "Layer-2 output V_sy, in place of e_y in eq 18, m.", nullable=True),
+    Field("v_spsi", NUM, "Layer-2 output V_spsi, in place of e_psi in eq 18, rad.", nullable=True),
+    Field("surge_m_s", NUM, "Commanded surge speed (u_c)."),
+    Field("yaw_rate_rad_s", NUM, "Commanded yaw rate (r_c)."),
+    Field("cross_track_m", NUM, "Distance to the nearest mission leg.", nullable=True),
+    Field("leg", INT, "Index of the current leg, from 0.", nullable=True, minimum=0),
+    Field("path_time_s", NUM, "Time along the reference path since tracking began.", nullable=True),
+)
+
+_SETPOINT: tuple[Field, ...] = (
+    Field("t_s", NUM, "Service time of the latest pose when it was sent.", nullable=True),
+    Field("surge_m_s", NUM, "Surge speed sent (vx of SET_POSITION_TARGET_LOCAL_NED)."),
+    Field("yaw_rate_rad_s", NUM, "Yaw rate sent."),
+    Field("type_mask", INT, "MAVLink type_mask (1479 surge + yaw rate).", minimum=0, maximum=65535),
+    Field("reason", STR, "Why it was sent, e.g. `track`, `done`, `hold`, `fault`."),
+    Field("target_x_m", NUM, "Position target north, for a hold setpoint.", nullable=True),
+    Field("target_y_m", NUM, "Position target east, for a hold setpoint.", nullable=True),
+)
+
+_MISSION: tuple[Field, ...] = (
+    Field("waypoints_ned_m", FieldType.POINTS, "Waypoints [north, east, down or null]."),
+    Field("waypoints_global", FieldType.POINTS, "The same [lat_deg, lon_deg, alt_m or null]."),
+    Field("leg_speeds_m_s", FieldType.NUMBERS, "Reference speed of each leg."),
+    Field("skipped_items", FieldType.STRINGS, "Mission items not flown, and why."),
+    Field("source_count", INT, "Items in the autopilot's mission, home included.", minimum=0),
+    Field("origin_global", FieldType.POINT, "EKF origin [lat_deg, lon_deg, alt_m].", nullable=True),
+)
+
+_EVENT: tuple[Field, ...] = (
+    Field(
+        "kind",
+        STR,
+        "What happened: `state`, `fault`, `mission_rejected`, ...",
+        pattern=_IDENTIFIER.pattern,
+    ),
+    Field("message", STR, "One line for a human."),
+    Field("t_s", NUM, "Service time of the event.", optional=True, nullable=True),
+    Field("state", STR, "New state (state events).", optional=True),
+    Field("previous", STR, "Previous state (state events).", optional=True),
+    Field("reason", STR, "Why (faults, rejected missions).", optional=True),
+)
+
+FIELDS: Mapping[str, tuple[Field, ...]] = {
+    "state": _STATE,
+    "setpoint": _SETPOINT,
+    "mission": _MISSION,
+    "event": _EVENT,
+}
+
+
+def fields(kind: str) -> tuple[Field, ...]:
+    """Envelope and body fields of a message kind (KeyError for an unknown kind)."""
+    return ENVELOPE + FIELDS[kind]
+
+
+def _json_type(value: object) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int | float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list | tuple):
+        return "an array"
+    if isinstance(value, Mapping):
+        return "an object"
+    return type(value).__name__
+
+
+def _number(value: object) -> str | None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return f"expected a number, got {_json_type(value)}"
+    if not math.isfinite(value):
+        return f"must be finite, got {value}"
+    return None
+
+
+def _integer(value: object) -> str | None:
+    if isinstance(value, float) and value.is_integer():
+        return None
+    if isinstance(value, bool) or not isinstance(value, int):
+        return f"expected an integer, got {_json_type(value)} {value!r}"
+    return None
+
+
+def _string(value: object) -> str | None:
+    return None if isinstance(value, str) else f"expected a string, got {_json_type(value)}"
+
+
+def _array(value: object, check: Callable[[object], str | None], what: str) -> str | None:
+    """None if `value` is an array whose items all pass `check`, else the first problem."""
+    if not isinstance(value, list | tuple):
+        return f"expected {what}, got {_json_type(value)}"
+    for index, item in enumerate(value):
+        problem = check(item)
+        if problem:
+            return _locate(f"[{index}]", problem)
+    return None
+
+
+def _point(value: object) -> str | None:
+    """Three numbers; the third (down or altitude) may be null where it is unknown."""
+    if not isinstance(value, list | tuple) or len(value) != 3:
+        return f"expected an array of 3 numbers, got {_json_type(value)}"
+    for index, coordinate in enumerate(value):
+        problem = None if index == 2 and coordinate is None else _number(coordinate)
+        if problem:
+            return f"[{index}]: {problem}"
+    return None
+
+
+def _scalar(value: object) -> str | None:
+    if value is None or isinstance(value, bool | str):
+        return None
+    if isinstance(value, int | float):
+        return _number(value)
+    return f"expected a string, number, boolean or null, got {_json_type(value)}"
+
+
+def _locate(name: str, problem: str) -> str:
+    """`name: problem`, or `name[i]: problem` for a problem inside an array."""
+    return f"{name}{problem}" if problem.startswith("[") else f"{name}: {problem}"
+
+
+_CHECKS: Mapping[FieldType, Callable[[object], str | None]] = {
+    FieldType.NUMBER: _number,
+    FieldType.INTEGER: _integer,
+    FieldType.STRING: _string,
+    FieldType.NUMBERS: lambda v: _array(v, _number, "an array of numbers"),
+    FieldType.STRINGS: lambda v: _array(v, _string, "an array of strings"),
+    FieldType.POINT: _point,
+    FieldType.POINTS: lambda v: _array(v, _point, "an array of points"),
+}
+
+
+def _field_problem(field: Field, value: object) -> str | None:
+    if value is None:
+        return None if field.nullable else "must not be null"
+    problem = _CHECKS[field.type](value)
+    if problem:
+        return problem
+    if field.choices and value not in field.choices:
+        return f"must be one of {', '.join(field.choices)}; got {value!r}"
+    if field.pattern and not re.match(field.pattern, str(value)):
+        return f"must match {field.pattern}; got {value!r}"
+    if isinstance(value, int | float):
+        if field.minimum is not None and value < field.minimum:
+            return f"must be at least {field.minimum:g}, got {value}"
+        if field.maximum is not None and value > field.maximum:
+            return f"must be at most {field.maximum:g}, got {value}"
+    return None
+
+
+def _extra_problem(name: str, value: object) -> str | None:
+    if not _IDENTIFIER.match(name):
+        return "extra event field names must be lower-case snake_case"
+    if isinstance(value, list | tuple):
+        return _array(value, _scalar, "an array of scalars")
+    return _scalar(value)
+
+
+def _cross_problems(kind: str, message: Mapping[str, object]) -> list[str]:
+    """Checks across fields: version, and the mission's two waypoint lists."""
+    problems: list[str] = []
+    version = message.get("schema_version")
+    if isinstance(version, int | float) and version != SCHEMA_VERSION:
+        problems.append(f"schema_version: expected {SCHEMA_VERSION}, got {version}")
+    ned, geo = message.get("waypoints_ned_m"), message.get("waypoints_global")
+    if kind == "mission" and isinstance(ned, list | tuple) and isinstance(geo, list | tuple):
+        if len(ned) != len(geo):
+            problems.append(f"waypoints_global: {len(geo)} points, waypoints_ned_m has {len(ned)}")
+        for index, point in enumerate(geo):
+            if (
+                isinstance(point, list | tuple)
+                and _point(point) is None
+                and not (-90 <= point[0] <= 90 and -180 <= point[1] <= 180)
+            ):
+                problems.append(f"waypoints_global[{index}]: latitude or longitude out of range")
+    return problems
+
+
+def validate(kind: str, message: object) -> list[str]:
+    """Every way `message` (a decoded JSON object) departs from the schema of `kind`.
+
+    An empty list means it conforms. Problems read `field: what is wrong`.
+    """
+    if kind not in FIELDS:
+        return [f"unknown message kind {kind!r}; expected one of {', '.join(KINDS)}"]
+    if not isinstance(message, Mapping):
+        return [f"message: expected an object, got {_json_type(message)}"]
+    problems: list[str] = []
+    spec = fields(kind)
+    for field in spec:
+        if field.name in message:
+            problem = _field_problem(field, message[field.name])
+            if problem:
+                problems.append(_locate(field.name, problem))
+        elif not field.optional:
+            problems.append(f"{field.name}: required field is missing")
+    known = {field.name for field in spec}
+    for name in sorted(set(message) - known, key=str):
+        if kind != "event":
+            problems.append(f"{name}: unknown field")
+        else:
+            problem = _extra_problem(str(name), message[name])
+            if problem:
+                problems.append(_locate(str(name), problem))
+    return problems + _cross_problems(kind, message)
+
+
+def _markdown_row(field: Field) -> str:
+    notes = []
+    if field.nullable:
+        notes.append("nullable")
+    if field.optional:
+        notes.append("optional")
+    if field.choices:
+        notes.append("one of " + ", ".join(f"`{c}`" for c in field.choices))
+    if field.pattern:
+        notes.append(f"matches `{field.pattern}`")
+    if field.minimum is not None:
+        notes.append(f"≥ {field.minimum:g}")
+    if field.maximum is not None:
+        notes.append(f"≤ {field.maximum:g}")
+    return f"| `{field.name}` | {field.type.value} | {'; '.join(notes)} | {field.description} |"
+
+
+def schema_markdown() -> str:
+    """Markdown tables of the envelope and of every kind's fields, for docs/telemetry.md."""
+    lines: list[str] = []
+    sections = [("envelope (every message)", ENVELOPE)] + [(k, FIELDS[k]) for k in KINDS]
+    for title, spec in sections:
+        lines += [
+            f"#### {title}",
+            "",
+            "| field | type | constraints | meaning |",
+            "|---|---|---|---|",
+        ]
+        lines += [_markdown_row(field) for field in spec]
+        lines.append("")
+    lines.append(EVENT_EXTRA_RULE)
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,125 @@
+"""Opening zenoh sessions the way this project wants them: explicit, loopback by default.
+
+Zenoh's defaults scout by UDP multicast and listen on every interface. Every session this
+project opens (the service's publisher, the `watch` / `record` tools, the `router`) states
+its mode and its listen and connect endpoints, and turns multicast scouting off, so a
+session only talks to the endpoints its configuration names (DESIGN.md 2b).
+
+Configuration values go to zenoh as JSON5 strings (`Config.insert_json5`).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Sequence
+
+import zenoh
+
+MODES = ("peer", "client", "router")
+_IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+
+# Characters that zenoh reserves in key expressions (wildcards, verbatim chunks, selectors).
+_RESERVED = re.compile(r"[*$#?]")
+# ZError texts end with the Rust source location: " at /root/.cargo/.../lib.rs:183."
+_SOURCE_LOCATION = re.compile(r"\s+at /\S+\.rs:\d+\.?")
+
+
+# Retry unreachable connect endpoints every 0.25 s at first, backing off to every 2 s (zenoh's
+# default backs off to 4 s), so a tool started before its vehicle, or a vehicle that boots
+# before the shore router, connects soon after the other side appears.
+_CONNECT_RETRY = "{period_init_ms: 250, period_max_ms: 2000, period_increase_factor: 2}"
+
+
+class ZenohStartError(RuntimeError):
+    """A zenoh session could not be opened; the message says why, without Rust file paths."""
+
+
+def session_config(mode: str, listen: Sequence[str], connect: Sequence[str]) -> zenoh.Config:
+    """A zenoh configuration with the given mode and endpoints and multicast scouting off.
+
+    An empty `listen` means the session listens nowhere (it only connects out). Endpoints
+    that cannot be reached yet are retried in the background (`_CONNECT_RETRY`), except in
+    client mode, where opening fails if no connect endpoint answers.
+    """
+    if mode not in MODES:
+        raise ZenohStartError(f"zenoh mode must be one of {', '.join(MODES)}; got {mode!r}")
+    config = zenoh.Config()
+    try:
+        config.insert_json5("mode", json.dumps(mode))
+        config.insert_json5("scouting/multicast/enabled", "false")
+        config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+        config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        config.insert_json5("connect/retry", _CONNECT_RETRY)
+    except zenoh.ZError as exc:
+        raise ZenohStartError(describe_error(exc)) from None
+    return config
+
+
+def endpoint_problem(endpoint: str) -> str | None:
+    """Why `endpoint` is malformed, or None. Checks the `PROTOCOL/HOST:PORT` shape of the IP
+    protocols; zenoh itself judges the rest when the session opens. (In peer mode zenoh
+    retries a connect endpoint it cannot parse forever, so this is checked first.)"""
+    protocol, _, rest = endpoint.partition("/")
+    if not rest:
+        return "expected PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447"
+    if protocol not in _IP_PROTOCOLS:
+        return None
+    address = rest.split("?", 1)[0].split("#", 1)[0]
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit() or int(port) > 65535:
+        return f"expected {protocol}/HOST:PORT"
+    return None
+
+
+def open_session(mode: str, listen: Sequence[str], connect: Sequence[str]) -> zenoh.Session:
+    """Open a session; a malformed endpoint, a port in use or an unreachable router (client
+    mode) raises `ZenohStartError` naming the mode and endpoints."""
+    for role, endpoints in (("listen", listen), ("connect", connect)):
+        for endpoint in endpoints:
+            problem = endpoint_problem(endpoint)
+            if problem:
+                raise ZenohStartError(f"{role} endpoint {endpoint!r}: {problem}")
+    config = session_config(mode, listen, connect)
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as exc:
+        where = f"mode {mode}, listen {list(listen)}, connect {list(connect)}"
+        raise ZenohStartError(f"{describe_error(exc)} ({where})") from None
+
+
+def describe_error(exc: BaseException) -> str:
+    """The text of a zenoh error with the Rust source locations removed."""
+    return _SOURCE_LOCATION.sub("", str(exc)).strip()
+
+
+def key_problem(key: str, *, single_chunk: bool) -> str | None:
+    """Why `key` cannot be a literal key expression (or part of one), or None if it can.
+
+    `single_chunk` requires one chunk (no '/'), as for a vehicle name.
+    """
+    if not key:
+        return "must not be empty"
+    if _RESERVED.search(key):
+        return "must not contain '*', '$', '#' or '?'"
+    if single_chunk and "/" in key:
+        return "must not contain '/'"
+    if key.startswith("/") or key.endswith("/") or "//" in key:
+        return "must not start or end with '/' or contain '//'"
+    if any(c.isspace() for c in key):
+        return "must not contain white space"
+    return None
+
+
+# zenoh's stubs declare `close()` and `undeclare()` without a return type, which mypy --strict
+# treats as untyped; these two wrappers keep that to one place.
+def close_session(session: zenoh.Session) -> None:
+    """Close a session (everything it declared goes with it)."""
+    session.close()  # type: ignore[no-untyped-call]
+
+
+def undeclare(
+    entity: zenoh.LivelinessToken | zenoh.Subscriber[None] | zenoh.Queryable[None],
+) -> None:
+    """Undeclare a token, subscriber or queryable."""
+    entity.undeclare()  # type: ignore[no-untyped-call]

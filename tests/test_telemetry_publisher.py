@@ -1,0 +1,370 @@
+"""The telemetry publisher with real zenoh sessions on loopback: what subscribers receive,
+rate limiting, latest-message replies, liveliness, invalid payloads, and a zenoh that cannot
+start (the publisher goes quiet, says why once, and never raises)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import socket
+from collections.abc import AsyncIterator, Callable
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from telemetry_support import endpoint, free_port, session
+
+from guidance import telemetry_schema
+from guidance.configfile import ConfigError, Section
+from guidance.telemetry import RateLimiter, Telemetry, TelemetryConfig, message_key
+from guidance.telemetry_client import ALIVE, GONE, TelemetrySample, TelemetrySubscription
+
+LOG = logging.getLogger("test.telemetry")
+WAIT_S = 30.0
+
+STATE = {
+    "t_s": 1.0,
+    "state": "tracking",
+    "controller": "smc",
+    "x_m": 1.0,
+    "y_m": 2.0,
+    "yaw_rad": 0.1,
+    "surge_m_s": 0.5,
+    "yaw_rate_rad_s": -0.2,
+    "leg": 0,
+}
+SETPOINT = {
+    "t_s": 1.0,
+    "surge_m_s": 0.5,
+    "yaw_rate_rad_s": -0.2,
+    "type_mask": 1479,
+    "reason": "track",
+}
+MISSION = {
+    "waypoints_ned_m": [[1.0, 1.0, 0.0], [3.0, 3.0, 0.0]],
+    "waypoints_global": [[47.0, 8.0, 0.0], [47.00002, 8.00003, 0.0]],
+    "leg_speeds_m_s": [0.5],
+    "skipped_items": [],
+    "source_count": 3,
+}
+
+
+def config(port: int, **changes: object) -> TelemetryConfig:
+    values: dict[str, object] = {"listen": (endpoint(port),), "vehicle": "sub7"}
+    values.update(changes)
+    return TelemetryConfig(**values)  # type: ignore[arg-type]
+
+
+@pytest.fixture
+async def port_and_subscription() -> AsyncIterator[tuple[int, TelemetrySubscription]]:
+    port = free_port()
+    subscription = TelemetrySubscription.open(mode="peer", connect=(endpoint(port),))
+    try:
+        yield port, subscription
+    finally:
+        subscription.close()
+
+
+async def next_matching(
+    subscription: TelemetrySubscription, predicate: Callable[[TelemetrySample], bool]
+) -> TelemetrySample:
+    async def find() -> TelemetrySample:
+        while True:
+            sample = await subscription.next()
+            if predicate(sample):
+                return sample
+
+    return await asyncio.wait_for(find(), WAIT_S)
+
+
+async def first_of_each(
+    subscription: TelemetrySubscription, kinds: tuple[str, ...]
+) -> dict[str, TelemetrySample]:
+    """The first sample of each of `kinds`, whatever order they arrive in."""
+    found: dict[str, TelemetrySample] = {}
+    while set(found) != set(kinds):
+        sample = await next_matching(
+            subscription, lambda s: s.kind in kinds and s.kind not in found
+        )
+        found[sample.kind] = sample
+    return found
+
+
+async def until_subscribed(telemetry: Telemetry) -> None:
+    """Until every kind's publisher sees a matching subscriber: from then on nothing is lost."""
+
+    async def poll() -> None:
+        while not all(telemetry.has_subscribers(kind) for kind in telemetry_schema.KINDS):
+            await asyncio.sleep(0.02)
+
+    await asyncio.wait_for(poll(), WAIT_S)
+
+
+def kind_is(kind: str) -> Callable[[TelemetrySample], bool]:
+    return lambda sample: sample.kind == kind
+
+
+async def test_a_subscriber_receives_every_kind_with_envelope_and_nulls_filled_in(
+    port_and_subscription: tuple[int, TelemetrySubscription],
+) -> None:
+    port, subscription = port_and_subscription
+    with Telemetry.open(config(port), LOG) as telemetry:
+        assert telemetry.active
+        alive = await next_matching(subscription, kind_is(ALIVE))
+        assert (alive.vehicle, alive.key) == ("sub7", "uuv/sub7/guidance")
+        await until_subscribed(telemetry)
+        telemetry.mission(MISSION)
+        telemetry.event("state", "ready -> tracking", state="tracking", previous="ready")
+        telemetry.setpoint({**SETPOINT, "vehicle": "spoof", "seq": 99})  # envelope wins
+        telemetry.state(STATE, now_s=1.0)
+        samples = await first_of_each(subscription, telemetry_schema.KINDS)
+    for kind, sample in samples.items():
+        assert sample.valid, sample.problems
+        assert sample.key == message_key("uuv", "sub7", kind)
+    received: dict[str, dict[str, object]] = {}
+    for kind, sample in samples.items():
+        assert sample.message is not None
+        received[kind] = sample.message
+    state = received["state"]
+    assert (state["schema_version"], state["vehicle"], state["seq"]) == (1, "sub7", 0)
+    assert state["x_m"] == 1.0 and state["virtual_x_m"] is None and state["cross_track_m"] is None
+    assert received["setpoint"] == {**received["setpoint"], "vehicle": "sub7", "seq": 0}
+    assert received["mission"] == {**received["mission"], **MISSION}
+    assert received["event"] == {**received["event"], "kind": "state", "previous": "ready"}
+
+
+async def test_state_samples_are_limited_to_the_configured_rate_of_the_callers_clock(
+    port_and_subscription: tuple[int, TelemetrySubscription],
+) -> None:
+    port, subscription = port_and_subscription
+    with Telemetry.open(config(port, state_rate_hz=10.0), LOG) as telemetry:
+        await until_subscribed(telemetry)
+        for step in range(40):  # 2 s of a 20 Hz loop
+            t_s = step * 0.05
+            telemetry.state({**STATE, "t_s": t_s}, now_s=t_s)
+        assert telemetry.stats.published == {"state": 20}
+        times = []
+        for _ in range(20):
+            sample = await next_matching(subscription, kind_is("state"))
+            message = sample.message
+            assert message is not None
+            times.append(message["t_s"])
+    assert times == pytest.approx([0.1 * i for i in range(20)])
+
+
+async def test_a_subscriber_that_connects_later_gets_the_latest_mission_and_state() -> None:
+    port = free_port()
+    with Telemetry.open(config(port), LOG) as telemetry:
+        telemetry.mission(MISSION)
+        telemetry.mission({**MISSION, "source_count": 5})
+        telemetry.state(STATE, now_s=0.0)
+        with TelemetrySubscription.open(mode="peer", connect=(endpoint(port),)) as subscription:
+            samples = await first_of_each(subscription, ("mission", "state"))
+    mission, state = samples["mission"], samples["state"]
+    assert mission.message is not None and mission.message["source_count"] == 5
+    assert mission.message["seq"] == 1
+    assert state.message is not None and state.message["x_m"] == 1.0
+
+
+async def test_the_liveliness_token_appears_and_vanishes_with_the_publisher(
+    port_and_subscription: tuple[int, TelemetrySubscription],
+) -> None:
+    port, subscription = port_and_subscription
+    telemetry = Telemetry.open(config(port), LOG)
+    await next_matching(subscription, kind_is(ALIVE))
+    telemetry.close()
+    gone = await next_matching(subscription, kind_is(GONE))
+    assert gone.vehicle == "sub7"
+    assert not telemetry.active
+    telemetry.close()  # idempotent
+
+
+def test_a_payload_off_the_schema_is_dropped_counted_and_logged_once(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    with Telemetry.open(config(free_port()), LOG) as telemetry:
+        with caplog.at_level(logging.WARNING, logger=LOG.name):
+            telemetry.state({**STATE, "x_m": math.nan}, now_s=0.0)
+            telemetry.state({**STATE, "speed_knots": 1.0}, now_s=1.0)
+            telemetry.setpoint({**SETPOINT, "type_mask": "1479"})
+            telemetry.state(STATE, now_s=2.0)
+        assert telemetry.stats.invalid == {"state": 2, "setpoint": 1}
+        assert telemetry.stats.published == {"state": 1}
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 2  # one per kind, not one per drop
+    assert (
+        "dropped a state message" in warnings[0] and "x_m: must be finite, got nan" in warnings[0]
+    )
+    assert "type_mask: expected an integer, got a string" in warnings[1]
+
+
+def _listening_socket() -> socket.socket:
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    sock.listen()
+    return sock
+
+
+@pytest.mark.parametrize(
+    ("make_config", "reason"),
+    [
+        (config, "Address already in use"),
+        (lambda busy: config(0, listen=("tcp/not-an-address",)), "expected tcp/HOST:PORT"),
+        (
+            lambda busy: config(0, connect=("tcp/127.0.0.1:99999",)),
+            "connect endpoint 'tcp/127.0.0.1:99999': expected tcp/HOST:PORT",
+        ),
+        (lambda busy: config(0, listen=("carrier-pigeon/127.0.0.1:7447",)), "carrier-pigeon"),
+        (
+            lambda busy: config(0, mode="client", listen=(), connect=(endpoint(free_port()),)),
+            "Unable to connect",
+        ),
+    ],
+    ids=["port-in-use", "garbage", "bad-port", "unknown-protocol", "client-router-unreachable"],
+)
+def test_when_zenoh_cannot_start_the_publisher_is_inactive_and_says_why_once(
+    make_config: Callable[[int], TelemetryConfig], reason: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    with _listening_socket() as busy, caplog.at_level(logging.DEBUG, logger=LOG.name):
+        telemetry = Telemetry.open(make_config(busy.getsockname()[1]), LOG)
+        assert not telemetry.active
+        telemetry.mission(MISSION)
+        telemetry.event("fault", "x")
+        for step in range(5):
+            telemetry.state(STATE, now_s=float(step))
+            telemetry.setpoint(SETPOINT)
+        telemetry.close()
+    assert telemetry.stats.published == {}
+    records = [r for r in caplog.records if r.name == LOG.name]
+    assert [r.levelno for r in records] == [logging.ERROR]
+    text = records[0].getMessage()
+    assert "telemetry off, the service flies without it" in text and reason in text
+    assert ".rs:" not in text  # no Rust source locations in the message
+
+
+def test_a_disabled_publisher_does_nothing_and_reports_no_error(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    with caplog.at_level(logging.DEBUG, logger=LOG.name):
+        telemetry = Telemetry.open(config(free_port(), enabled=False), LOG)
+        telemetry.state(STATE, now_s=0.0)
+        telemetry.close()
+    assert not telemetry.active
+    assert [r.levelno for r in caplog.records if r.name == LOG.name] == [logging.INFO]
+
+
+async def test_subscribers_report_garbage_and_foreign_payloads_without_losing_them(
+    port_and_subscription: tuple[int, TelemetrySubscription],
+) -> None:
+    port, subscription = port_and_subscription
+    with session(listen=(endpoint(port),)) as rogue:
+
+        async def keep_putting_garbage() -> None:
+            # Until the subscription has connected, puts go nowhere; repeat until one lands.
+            while True:
+                rogue.put("uuv/sub9/guidance/other", b"ignored: not a telemetry kind")
+                rogue.put("uuv/sub9/guidance/state", b"\xff\x00garbage")
+                await asyncio.sleep(0.05)
+
+        putting = asyncio.create_task(keep_putting_garbage())
+        garbage = await next_matching(subscription, kind_is("state"))
+        putting.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await putting
+        rogue.put("uuv/sub9/guidance/event", b'{"kind": "state"}')
+        rogue.put("uuv/sub9/guidance/setpoint", b"[1, 2]")
+        partial = await next_matching(subscription, kind_is("event"))
+        array = await next_matching(subscription, kind_is("setpoint"))
+    assert garbage.message is None and garbage.problems[0].startswith("not JSON")
+    assert garbage.raw is not None and "garbage" in garbage.raw
+    assert partial.message == {"kind": "state"}
+    assert "message: required field is missing" in partial.problems
+    assert array.problems == ("message: expected an object, got an array",)
+    assert array.raw == "[1, 2]"
+
+
+def test_config_defaults_are_a_loopback_peer() -> None:
+    telemetry = TelemetryConfig.from_section(Section({}, "guidance.toml", "telemetry."))
+    assert telemetry == TelemetryConfig()
+    assert telemetry.listen == ("tcp/127.0.0.1:7447",) and telemetry.mode == "peer"
+
+
+def test_config_reads_every_key() -> None:
+    data = {
+        "enabled": False,
+        "mode": "client",
+        "listen": [],
+        "connect": ["tcp/127.0.0.1:7448"],
+        "prefix": "fleet/uuv",
+        "vehicle": "sub-2",
+        "state_rate_hz": 5,
+    }
+    telemetry = TelemetryConfig.from_section(Section(data, "g.toml", "telemetry."))
+    assert telemetry == TelemetryConfig(
+        False, "client", (), ("tcp/127.0.0.1:7448",), "fleet/uuv", "sub-2", 5.0
+    )
+
+
+@pytest.mark.parametrize(
+    ("data", "key", "problem"),
+    [
+        ({"mode": "router"}, "telemetry.mode", "must be one of peer, client"),
+        ({"vehicle": "sub/1"}, "telemetry.vehicle", "must not contain '/'"),
+        ({"vehicle": "sub*"}, "telemetry.vehicle", "must not contain '*'"),
+        ({"vehicle": ""}, "telemetry.vehicle", "must not be empty"),
+        ({"prefix": "uuv/"}, "telemetry.prefix", "must not start or end with '/'"),
+        ({"prefix": "a$b"}, "telemetry.prefix", "must not contain"),
+        ({"state_rate_hz": 0}, "telemetry.state_rate_hz", "must be greater than 0"),
+        ({"listen": "tcp/127.0.0.1:7447"}, "telemetry.listen", "expected an array of strings"),
+        ({"mode": "client"}, "telemetry.connect", "client mode needs at least one"),
+        ({"rate_hz": 10}, "telemetry.rate_hz", "unknown key"),
+    ],
+)
+def test_config_errors_name_the_key(data: dict[str, object], key: str, problem: str) -> None:
+    with pytest.raises(ConfigError) as caught:
+        TelemetryConfig.from_section(Section(data, "g.toml", "telemetry."))
+    assert caught.value.key == key
+    assert problem in caught.value.problem
+
+
+@given(
+    rate_hz=st.floats(0.5, 100.0),
+    gaps=st.lists(st.floats(0.0, 0.5), min_size=1, max_size=300),
+)
+def test_the_rate_limiter_never_exceeds_its_rate(rate_hz: float, gaps: list[float]) -> None:
+    limiter = RateLimiter(rate_hz)
+    now_s, passed = 0.0, []
+    for gap in gaps:
+        now_s += gap
+        if limiter.due(now_s):
+            passed.append(now_s)
+    for i, start in enumerate(passed):
+        # In any window [start, end] at most (end - start) * rate + 2 samples pass.
+        for j in range(i, len(passed)):
+            assert j - i + 1 <= (passed[j] - start) * rate_hz + 2
+
+
+@given(
+    multiple=st.integers(1, 10),
+    jitter=st.lists(st.floats(-0.1, 0.1), min_size=400, max_size=400),
+)
+def test_a_loop_at_a_multiple_of_the_rate_is_sampled_at_the_full_rate(
+    multiple: int, jitter: list[float]
+) -> None:
+    rate_hz = 10.0
+    dt_s = 1.0 / (rate_hz * multiple)
+    limiter = RateLimiter(rate_hz)
+    passed = sum(limiter.due((i + j) * dt_s) for i, j in enumerate(jitter))
+    expected = len(jitter) / multiple
+    assert expected - 1 <= passed <= expected + 1
+
+
+def test_the_rate_limiter_restarts_after_a_pause_or_a_clock_step_back() -> None:
+    limiter = RateLimiter(10.0)
+    assert limiter.due(0.0) and not limiter.due(0.05) and limiter.due(0.1)
+    assert limiter.due(5.0)  # after a pause: at once, then every period again
+    assert not limiter.due(5.05) and limiter.due(5.1)
+    assert limiter.due(1.0)  # clock stepped back
+    assert not limiter.due(1.05) and limiter.due(1.1)
