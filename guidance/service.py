@@ -214,6 +214,8 @@ class GuidanceService:
             self.link = None
             self.counters.reconnects += 1
             self._last_heartbeat_wall = -math.inf
+            self._pose_ok = False
+            self.fault_reason = "link lost, no pose since"
             self._update_state()
             await asyncio.sleep(delay_s)
 

@@ -15,7 +15,16 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from e2e_support import MANUAL, SPEEDUP, Flight, flight
+from e2e_support import (
+    MANUAL,
+    SPEEDUP,
+    Flight,
+    Pilot,
+    ServiceProcess,
+    flight,
+    free_tcp_port,
+    free_udp_port,
+)
 
 from guidance.controllers import make_controller
 from guidance.limits import Limits
@@ -25,6 +34,7 @@ from guidance.mission import mission_items_from_local
 from guidance.path import ReferencePath
 from guidance.scenario import load_scenario
 from guidance.simulate import simulate
+from guidance.sitl_process import SitlProcess
 
 LIMIT_SURGE_M_S = 1.0
 LIMIT_YAW_RATE_RAD_S = math.radians(60.0)
@@ -254,3 +264,39 @@ async def test_end_action_zero_sends_zero_instead_of_holding(tmp_path: Path) -> 
         after = [r for r in f.setpoints() if r["wall_s"] > done_at + 0.05]
     assert after and all(is_zero(r) for r in after)
     assert not any(r["type_mask"] == HOLD_MASK for r in after)
+
+
+async def test_reconnects_over_tcp_after_the_autopilot_goes_away(tmp_path: Path) -> None:
+    """A TCP link (BlueOS's 5777, ArduPilot SITL's 5760): the stub stops and comes back on
+    the same port; the service reopens the link, finds the autopilot and flies again."""
+    tcp_port, gcs = free_tcp_port(), free_udp_port()
+    stub_argv = [
+        "--scenario", "polyline", "--speedup", str(SPEEDUP),
+        "--link", f"tcpin:127.0.0.1:{tcp_port}", "--link", f"udpin:127.0.0.1:{gcs}",
+    ]  # fmt: skip
+    config = tmp_path / "guidance.toml"
+    config.write_text(
+        f'[autopilot]\nlink = "tcp:127.0.0.1:{tcp_port}"\nreconnect_delay_s = 0.2\n'
+        "[telemetry]\nenabled = false\n"
+    )
+    service = await ServiceProcess.start(config)
+    try:
+        async with SitlProcess(stub_argv):
+            await service.wait_log("-> ready")
+        # The stub is gone: the TCP peer closed the connection.
+        await service.wait_log("link lost", timeout_s=15.0)
+        async with SitlProcess(stub_argv):
+            await wait_for(
+                lambda: sum("link open" in line for _, line in service.lines) >= 2,
+                30.0,
+                "the link to reopen",
+            )
+            pilot = await Pilot.open(gcs)
+            try:
+                await pilot.engage()
+                await service.wait_log("-> tracking", timeout_s=30.0)
+            finally:
+                await pilot.close()
+    finally:
+        code, _ = await service.stop()
+    assert code == 0
