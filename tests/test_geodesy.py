@@ -27,9 +27,7 @@ def test_small_offsets_match_flat_earth() -> None:
     assert abs(point.east_m) < 1e-6
 
 
-@given(
-    st.floats(-5000, 5000), st.floats(-5000, 5000), st.floats(-100, 100), st.floats(-80, 80)
-)
+@given(st.floats(-5000, 5000), st.floats(-5000, 5000), st.floats(-100, 100), st.floats(-80, 80))
 def test_round_trip(north_m: float, east_m: float, down_m: float, lat_deg: float) -> None:
     origin = GeoPoint(lat_deg, 10.0, 5.0)
     back = geo_to_ned(ned_to_geo(NedPoint(north_m, east_m, down_m), origin), origin)
