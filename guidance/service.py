@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import ClassVar
 
 from guidance import ardusub
@@ -47,6 +48,8 @@ _STUCK_S = 1.0
 # Re-send a little before the period is up, so timer latency never stretches a gap past it.
 _RESEND_FRACTION = 0.9
 _MIN_PREPEND_M = 0.01
+# Noise on the link (garbage, foreign systems, unsigned frames) is logged at most this often.
+_NOISE_REPORT_S = 5.0
 
 
 @dataclass
@@ -61,6 +64,21 @@ class Counters:
     missions_rejected: int = 0
     reconnects: int = 0
     reboots: int = 0
+    # Noise on the link (from `LinkStats`, summed over reconnects).
+    bad_frames: int = 0
+    unknown_messages: int = 0
+    unsigned_rejected: int = 0
+    bad_signatures: int = 0
+
+    def noise(self) -> int:
+        """Everything received that was not acted on."""
+        return (
+            self.foreign_messages
+            + self.bad_frames
+            + self.unknown_messages
+            + self.unsigned_rejected
+            + self.bad_signatures
+        )
 
 
 @dataclass
@@ -127,6 +145,8 @@ class GuidanceService:
         self._pose_timer: asyncio.TimerHandle | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._reader_busy_since: float | None = None
+        self._noise_seen = (0, 0, 0, 0)  # the current link's noise counts already added
+        self._noise_reported = (0, -math.inf)  # Counters.noise() and when, at the last report
 
     # ------------------------------------------------------------------ life cycle
 
@@ -168,6 +188,10 @@ class GuidanceService:
                 await task
         self._event("state", "service stopped", state="stopped")
         log.info("stopped (zero setpoint sent: %s)", was_engaged)
+        self._count_link_noise()
+        counters = asdict(self.counters)
+        log.info("counters %s", json.dumps(counters, sort_keys=True))
+        self._event("counters", "what the service saw and did", **counters)
         if self.link is not None:
             self.link.close()
         if self.telemetry is not None:
@@ -195,8 +219,12 @@ class GuidanceService:
                 log.warning("cannot open link %s: %s", self.config.autopilot.link, exc)
                 await asyncio.sleep(delay_s)
                 continue
+            self._noise_seen = (0, 0, 0, 0)
+            key = self.config.autopilot.signing_key
+            if key is not None:
+                self.link.enable_signing(key)
             self._mission_client = None if self.target is None else self._new_mission_client()
-            log.info("link open: %s", self.config.autopilot.link)
+            log.info("link open: %s%s", self.config.autopilot.link, " (signed)" if key else "")
             self._send_heartbeat()
             try:
                 while True:
@@ -210,6 +238,7 @@ class GuidanceService:
                 log.warning("link lost: %s", exc)
             if self._mission_client is not None:
                 self._mission_client.abort("link lost")
+            self._count_link_noise()
             self.link.close()
             self.link = None
             self.counters.reconnects += 1
@@ -421,11 +450,21 @@ class GuidanceService:
         leg_speeds = list(speeds[self._progress :])
         if prepend:
             remaining.insert(0, start)
-            leg_speeds.insert(0, speeds[max(self._progress - 1, 0)] if speeds else 0.0)
+            leg_speeds.insert(0, self._lead_in_speed(speeds))
         if len(remaining) < 2:
             return None
         self._path_base = _PathBase(self._progress, prepend)
         return ReferencePath(remaining, leg_speeds[: len(remaining) - 1])
+
+    def _lead_in_speed(self, speeds: tuple[float, ...]) -> float:
+        """Speed of the leg from the vehicle to the next waypoint: the mission's speed
+        before its first waypoint at the start, the speed of the interrupted leg later."""
+        assert self.mission is not None
+        if self._progress > 0:
+            return speeds[self._progress - 1]
+        if self.mission.approach_speed_m_s is not None:
+            return self.mission.approach_speed_m_s
+        return speeds[0] if speeds else self.config.controller.speed_m_s
 
     def _record_progress(self) -> None:
         """Remember which waypoint the reference was heading to (to resume from there)."""
@@ -585,6 +624,7 @@ class GuidanceService:
             self._update_state()
             if self.state not in ENGAGED_STATES:
                 self._publish_state(self.last_pose)  # engaged: published on every pose
+            self._report_noise(now)
             if self.target is None or self.link is None:
                 continue
             streams_stale = now - self._last_pose_wall > _STREAM_STALE_S or self.origin is None
@@ -592,6 +632,50 @@ class GuidanceService:
                 self._request_streams()
             if self.config.autopilot.engage and self.state is State.READY:
                 self._request_engagement(now)
+
+    def _count_link_noise(self) -> None:
+        """Add what the link dropped since the last look to the counters."""
+        if self.link is None:
+            return
+        stats, counters, seen = self.link.stats, self.counters, self._noise_seen
+        now_seen = (
+            stats.rx_bad_frames,
+            stats.rx_unknown,
+            stats.rx_unsigned_rejected,
+            stats.rx_bad_signature,
+        )
+        counters.bad_frames += now_seen[0] - seen[0]
+        counters.unknown_messages += now_seen[1] - seen[1]
+        counters.unsigned_rejected += now_seen[2] - seen[2]
+        counters.bad_signatures += now_seen[3] - seen[3]
+        self._noise_seen = now_seen
+
+    def _report_noise(self, now: float) -> None:
+        """Say (log and event) that noise was ignored, at most every `_NOISE_REPORT_S`."""
+        self._count_link_noise()
+        total, last_s = self._noise_reported
+        if self.counters.noise() == total or now - last_s < _NOISE_REPORT_S:
+            return
+        self._noise_reported = (self.counters.noise(), now)
+        c = self.counters
+        log.warning(
+            "ignored so far: %d from other systems, %d bad frames, %d unknown messages, "
+            "%d unsigned, %d bad signatures",
+            c.foreign_messages,
+            c.bad_frames,
+            c.unknown_messages,
+            c.unsigned_rejected,
+            c.bad_signatures,
+        )
+        self._event(
+            "link_noise",
+            "messages ignored",
+            foreign_messages=c.foreign_messages,
+            bad_frames=c.bad_frames,
+            unknown_messages=c.unknown_messages,
+            unsigned_rejected=c.unsigned_rejected,
+            bad_signatures=c.bad_signatures,
+        )
 
     def _request_engagement(self, now: float) -> None:
         assert self.target is not None
@@ -665,6 +749,8 @@ class GuidanceService:
         self._hold_point = None
         for note in mission.skipped:
             log.warning("mission item not flown: %s", note)
+        for note in mission.notes:
+            log.info("mission: %s", note)
         log.info(
             "%s mission: %d waypoints, %d items (%d skipped)",
             "new" if replacing else "loaded",

@@ -68,7 +68,9 @@ def global_waypoint(frame: int, north_m: float, east_m: float, z: float) -> Miss
 HOME = waypoint(FRAME_GLOBAL, round(ORIGIN.lat_deg * 1e7), round(ORIGIN.lon_deg * 1e7), 580.0)
 
 
-def assert_near(points: tuple[tuple[float, float], ...], expected: list[tuple[float, float]]):
+def assert_near(
+    points: tuple[tuple[float, float], ...], expected: list[tuple[float, float]]
+) -> None:
     assert len(points) == len(expected)
     for (north, east), (want_north, want_east) in zip(points, expected, strict=True):
         assert math.hypot(north - want_north, east - want_east) < QUANTUM_M
@@ -118,7 +120,7 @@ def test_depth_below_home_per_frame(frame: int, z: float, depth_m: float) -> Non
     else:
         item = global_waypoint(frame, 2.0, -3.0, z)
     mission = fly(renumber([HOME, item]))
-    assert mission.depths_m == (pytest.approx(depth_m),)
+    assert mission.depths_m == pytest.approx((depth_m,))
     assert_near(mission.waypoints_m, [(2.0, -3.0)])
     assert mission.waypoints_global[0].alt_m == pytest.approx(-depth_m)
 
@@ -126,7 +128,7 @@ def test_depth_below_home_per_frame(frame: int, z: float, depth_m: float) -> Non
 def test_absolute_altitude_falls_back_to_the_origin_when_home_has_no_position() -> None:
     unset_home = waypoint(FRAME_GLOBAL, 0, 0, 0.0)
     mission = fly(renumber([unset_home, global_waypoint(FRAME_GLOBAL, 1.0, 1.0, 581.0)]))
-    assert mission.depths_m == (pytest.approx(ORIGIN.alt_m - 581.0),)
+    assert mission.depths_m == pytest.approx((ORIGIN.alt_m - 581.0,))
 
 
 @pytest.mark.parametrize("frame", [FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT])

@@ -3,9 +3,11 @@
 The responder (`FakeArduPilot`) is the far end of the client's state machine, as ArduPilot's
 MissionItemProtocol behaves: seq 0 is home and counted, downloads return home at seq 0
 whatever was uploaded, a wrong item during an upload gets MISSION_ACK INVALID_SEQUENCE and
-the upload carries on, the autopilot re-requests an item that did not come. It runs over an
-in-memory link with loss injection for the state machine tests and over real UDP sockets on
-loopback for the end-to-end ones.
+the upload carries on, an item once the upload is over gets MAV_MISSION_ERROR, the
+autopilot re-requests an item that did not come. It runs over an in-memory link with loss
+injection for the state machine tests and over real UDP sockets on loopback for the
+end-to-end ones. The last tests use the project's SITL stub over UDP and TCP, with MAVSDK's
+MissionRaw as an independent ground station.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ HOME = GeoPoint(-35.363262, 149.165231, 584.2)
 POLYLINE_M = [(1.0, 1.0), (3.0, 3.0), (3.0, 5.0), (5.0, 7.0)]
 AUTOPILOT = (1, 1)
 COMPANION = (1, 191)
-FAST = {"list_timeout_s": 0.05, "item_timeout_s": 0.05}
+FAST: dict[str, Any] = {"list_timeout_s": 0.05, "item_timeout_s": 0.05}
 CANCELLED = 15
 
 
