@@ -51,27 +51,35 @@ def companion_heartbeat() -> MavMessage:
     )
 
 
+def _position_target(
+    time_boot_ms: int,
+    target: tuple[int, int],
+    frame: int,
+    type_mask: int,
+    position_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    surge_m_s: float = 0.0,
+    yaw_rate_rad_s: float = 0.0,
+) -> MavMessage:
+    """SET_POSITION_TARGET_LOCAL_NED; fields a type_mask ignores are sent as zero."""
+    return m.MAVLink_set_position_target_local_ned_message(
+        time_boot_ms, target[0], target[1], frame, type_mask, *position_m,
+        surge_m_s, 0.0, 0.0,  # velocity: forward only
+        0.0, 0.0, 0.0,  # acceleration
+        0.0, yaw_rate_rad_s,  # yaw, yaw rate
+    )  # fmt: skip
+
+
 def surge_yaw_rate_setpoint(
     time_boot_ms: int, target: tuple[int, int], command: Command
 ) -> MavMessage:
-    """SET_POSITION_TARGET_LOCAL_NED, body frame, type_mask 1479: vx = surge, yaw rate."""
-    return m.MAVLink_set_position_target_local_ned_message(
+    """Body frame, type_mask 1479: vx = surge and the yaw rate, everything else ignored."""
+    return _position_target(
         time_boot_ms,
-        target[0],
-        target[1],
+        target,
         FRAME_BODY_NED,
         TYPE_MASK_SURGE_YAW_RATE,
-        0.0,
-        0.0,
-        0.0,
-        command.surge_m_s,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        command.yaw_rate_rad_s,
+        surge_m_s=command.surge_m_s,
+        yaw_rate_rad_s=command.yaw_rate_rad_s,
     )
 
 
@@ -82,23 +90,8 @@ def hold_setpoint(
 
     Zero velocity alone lets a real ArduSub coast metres; this holds it (DESIGN.md 2a).
     """
-    return m.MAVLink_set_position_target_local_ned_message(
-        time_boot_ms,
-        target[0],
-        target[1],
-        FRAME_LOCAL_NED,
-        TYPE_MASK_HOLD,
-        north_m,
-        east_m,
-        down_m,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
+    return _position_target(
+        time_boot_ms, target, FRAME_LOCAL_NED, TYPE_MASK_HOLD, (north_m, east_m, down_m)
     )
 
 
