@@ -10,12 +10,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 from guidance.configfile import ConfigError, Section, read_toml
 from guidance.controllers import CONTROLLER_NAMES, PRESETS, Gains
 from guidance.limits import Limits
 from guidance.link import LinkUrlError, parse_link_url
 from guidance.paths import DEFAULT_CONFIG
+from guidance.signing import KeyFileError, read_key_file
 from guidance.telemetry import TelemetryConfig
 
 _GAIN_KEYS = ("k1", "k2", "delta1", "delta2", "a1", "a2", "b1", "b2", "d1", "d2")
@@ -32,6 +34,8 @@ class AutopilotConfig:
     pose_rate_hz: float = 50.0
     engage: bool = False
     reconnect_delay_s: float = 1.0
+    signing_key_file: str = ""
+    signing_key: bytes | None = field(default=None, repr=False)  # read from signing_key_file
 
 
 @dataclass(frozen=True)
@@ -99,9 +103,23 @@ def _autopilot(section: Section) -> AutopilotConfig:
         reconnect_delay_s=section.number(
             "reconnect_delay_s", d.reconnect_delay_s, min=0.05, max=60.0
         ),
+        **_signing(section),
     )
     section.finish()
     return config
+
+
+def _signing(section: Section) -> dict[str, Any]:
+    """`signing_key_file` and the key read from it (a path relative to the config file's
+    directory); a key file that is missing, empty or readable by others is refused."""
+    name = section.string("signing_key_file", "")
+    if not name:
+        return {}
+    path = Path(section.file).parent / Path(name).expanduser()
+    try:
+        return {"signing_key_file": str(path), "signing_key": read_key_file(path)}
+    except KeyFileError as exc:
+        raise section.error("signing_key_file", str(exc)) from None
 
 
 def _controller(section: Section) -> ControllerConfig:

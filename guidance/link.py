@@ -24,6 +24,7 @@ import asyncio
 import contextlib
 import os
 import termios
+import time
 import tty
 from collections import deque
 from collections.abc import Callable
@@ -31,6 +32,8 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from guidance.signing import KEY_LENGTH, SignatureChecker, signing_timestamp
 
 MavMessage = Any
 """A pymavlink message object (`mavlink.MAVLink_message`); pymavlink ships no types."""
@@ -59,6 +62,8 @@ class LinkStats:
     rx_unknown: int = 0
     rx_bytes: int = 0
     rx_dropped_overflow: int = 0
+    rx_unsigned_rejected: int = 0  # signing on: unsigned frames refused
+    rx_bad_signature: int = 0  # signing on: wrong key, replayed or corrupted signature
     tx_messages: int = 0
     tx_dropped_no_peer: int = 0
 
@@ -406,6 +411,37 @@ class Link:
         self.transport.write(msg.pack(self.mav))
         self.stats.tx_messages += 1
 
+    def enable_signing(
+        self,
+        secret_key: bytes,
+        link_id: int = 0,
+        allow_unsigned_ids: frozenset[int] = frozenset(),
+    ) -> None:
+        """MAVLink 2 signing: sign everything sent, accept only frames signed with
+        `secret_key` (and unsigned ones whose message id is in `allow_unsigned_ids`).
+
+        Refused frames are counted in `stats.rx_unsigned_rejected` and
+        `stats.rx_bad_signature`. The signature is checked before a frame's timestamp is
+        believed (`guidance.signing.SignatureChecker`), so a forged frame cannot block the
+        genuine stream. The first timestamp is the wall clock (MAVLink's 2015 epoch).
+        """
+        if len(secret_key) != KEY_LENGTH:
+            raise ValueError(f"a signing key has {KEY_LENGTH} bytes, got {len(secret_key)}")
+        if not 0 <= link_id <= 255:
+            raise ValueError(f"link id must be 0..255, got {link_id}")
+        signing = self.mav.signing
+        signing.secret_key = bytes(secret_key)
+        signing.link_id = link_id
+        signing.timestamp = max(signing.timestamp, signing_timestamp(time.time()))
+        signing.sign_outgoing = True
+        signing.allow_unsigned_callback = lambda _mav, msg_id: msg_id in allow_unsigned_ids
+        self.mav.check_signature = SignatureChecker(self.mav).check
+
+    @property
+    def signing(self) -> bool:
+        """Whether this link signs and verifies (see `enable_signing`)."""
+        return self.mav.signing.secret_key is not None
+
     def send_bytes(self, data: bytes) -> None:
         """Send raw bytes (already framed, or deliberately not: fault injection)."""
         self.transport.write(data)
@@ -428,7 +464,13 @@ class Link:
             return
         for msg in messages:
             kind = msg.get_type()
-            if kind == "BAD_DATA":
+            if kind == "BAD_DATA" and msg.reason == "Invalid signature":
+                signed = msg.data[0] == mavlink.PROTOCOL_MARKER_V2 and msg.data[2] & 1
+                if signed:
+                    self.stats.rx_bad_signature += 1
+                else:
+                    self.stats.rx_unsigned_rejected += 1
+            elif kind == "BAD_DATA":
                 self.stats.rx_bad_frames += 1
             elif kind.startswith("UNKNOWN_"):
                 self.stats.rx_unknown += 1
