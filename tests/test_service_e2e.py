@@ -306,3 +306,28 @@ async def test_reconnects_over_tcp_after_the_autopilot_goes_away(tmp_path: Path)
     finally:
         code, _ = await service.stop()
     assert code == 0
+
+
+async def mission_duration_s(tmp_path: Path, start: str) -> float:
+    """Vehicle (simulation) time from the first velocity setpoint to the first hold."""
+    async with flight(tmp_path, service_toml=f'[controller]\nstart = "{start}"\n') as f:
+        await engage_and_wait_tracking(f)
+        await f.service.wait_log("mission done", timeout_s=120.0)
+        await wait_for(lambda: any(r["type_mask"] == HOLD_MASK for r in f.setpoints()), 10, "hold")
+        records = f.setpoints()
+        final = f.track()[-1]
+    assert distance_to(final, load_scenario("polyline").waypoints_m[-1]) <= 0.1
+    first_hold = next(r for r in records if r["type_mask"] == HOLD_MASK)
+    return float(first_hold["t_s"] - velocity_setpoints(records)[0]["t_s"])
+
+
+async def test_first_waypoint_start_follows_the_papers_timing_rule(tmp_path: Path) -> None:
+    """`start = "first_waypoint"`: the reference leaves the first waypoint at engagement, as
+    in the paper, instead of leading the vehicle there along a first leg: the mission is
+    shorter by that leg (1.12 m from the start pose to (1, 1), 2.2 s at 0.5 m/s)."""
+    for name in ("vehicle", "exact"):
+        (tmp_path / name).mkdir()
+    led = await mission_duration_s(tmp_path / "vehicle", "vehicle")
+    exact = await mission_duration_s(tmp_path / "exact", "first_waypoint")
+    print(f"mission time: lead-in leg {led:.1f} s, paper's timing rule {exact:.1f} s")
+    assert 1.5 < led - exact < 3.5
