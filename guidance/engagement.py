@@ -4,12 +4,13 @@ States, as logs and telemetry show them:
 
 - `waiting_for_autopilot`: no HEARTBEAT from the autopilot we lock onto;
 - `waiting_for_mission`: the autopilot is there, but no valid mission (or no EKF origin);
-- `ready`: a mission is ready; the vehicle is not armed in GUIDED, or there is no pose yet;
-  nothing is sent, so the pilot has the vehicle;
+- `ready`: a mission is ready and the vehicle is not armed in GUIDED: nothing is sent, so
+  the pilot has the vehicle;
 - `tracking`: armed, GUIDED, fresh pose: the controller flies the mission;
 - `done`: the mission is complete; the vehicle is held at the last waypoint;
-- `fault`: engaged (armed and GUIDED) but the pose is stale or absurd, or the autopilot
-  was lost while engaged: zero surge and zero yaw rate are commanded.
+- `fault`: armed and GUIDED but without a fresh, sane pose (none yet, stale, or absurd), or
+  the autopilot was lost while engaged: zero surge and zero yaw rate are commanded (an
+  armed vehicle in GUIDED may still be turning on an old yaw rate; zero is the safe word).
 
 The service never fights the pilot: leaving GUIDED (or disarming) drops to `ready`, and
 nothing more is sent until GUIDED returns.
