@@ -59,26 +59,28 @@ def _position_target(
     position_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
     surge_m_s: float = 0.0,
     yaw_rate_rad_s: float = 0.0,
+    vz_m_s: float = 0.0,
 ) -> MavMessage:
     """SET_POSITION_TARGET_LOCAL_NED; fields a type_mask ignores are sent as zero."""
     return m.MAVLink_set_position_target_local_ned_message(
         time_boot_ms, target[0], target[1], frame, type_mask, *position_m,
-        surge_m_s, 0.0, 0.0,  # velocity: forward only
+        surge_m_s, 0.0, vz_m_s,  # velocity: forward and down
         0.0, 0.0, 0.0,  # acceleration
         0.0, yaw_rate_rad_s,  # yaw, yaw rate
     )  # fmt: skip
 
 
 def surge_yaw_rate_setpoint(
-    time_boot_ms: int, target: tuple[int, int], command: Command
+    time_boot_ms: int, target: tuple[int, int], command: Command, vz_m_s: float = 0.0
 ) -> MavMessage:
-    """Body frame, type_mask 1479: vx = surge and the yaw rate, everything else ignored."""
+    """Body frame, type_mask 1479: vx = surge, vz (0: hold depth) and the yaw rate."""
     return _position_target(
         time_boot_ms,
         target,
         FRAME_BODY_NED,
         TYPE_MASK_SURGE_YAW_RATE,
         surge_m_s=command.surge_m_s,
+        vz_m_s=vz_m_s,
         yaw_rate_rad_s=command.yaw_rate_rad_s,
     )
 

@@ -14,6 +14,9 @@ from typing import Any
 
 from guidance.configfile import ConfigError, Section, read_toml
 from guidance.controllers import CONTROLLER_NAMES, PRESETS, Gains
+from guidance.depth import DepthSettings
+from guidance.extended import DEFAULT_OPTIONS, ExtendedOptions
+from guidance.extended_config import read_extended_options
 from guidance.limits import Limits
 from guidance.link import LinkUrlError, parse_link_url
 from guidance.paths import DEFAULT_CONFIG
@@ -34,6 +37,7 @@ class AutopilotConfig:
     pose_rate_hz: float = 50.0
     engage: bool = False
     reconnect_delay_s: float = 1.0
+    whole_degree_yaw_rate: bool = False
     signing_key_file: str = ""
     signing_key: bytes | None = field(default=None, repr=False)  # read from signing_key_file
 
@@ -45,6 +49,7 @@ class ControllerConfig:
     gains: Gains = PRESETS["table1"]
     speed_m_s: float = 0.5
     start: str = "vehicle"
+    extended: ExtendedOptions = DEFAULT_OPTIONS  # [controller.extended], for "extended"
 
 
 @dataclass(frozen=True)
@@ -71,6 +76,7 @@ class ServiceConfig:
     loop: LoopConfig = field(default_factory=LoopConfig)
     mission: MissionConfig = field(default_factory=MissionConfig)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
+    depth: DepthSettings = field(default_factory=DepthSettings)
     source: str = "<defaults>"
 
     def with_link(self, url: str) -> ServiceConfig:
@@ -103,6 +109,7 @@ def _autopilot(section: Section) -> AutopilotConfig:
         reconnect_delay_s=section.number(
             "reconnect_delay_s", d.reconnect_delay_s, min=0.05, max=60.0
         ),
+        whole_degree_yaw_rate=section.boolean("whole_degree_yaw_rate", d.whole_degree_yaw_rate),
         **_signing(section),
     )
     section.finish()
@@ -125,7 +132,9 @@ def _signing(section: Section) -> dict[str, Any]:
 def _controller(section: Section) -> ControllerConfig:
     d = ControllerConfig()
     name = section.string("name", d.name, choices=CONTROLLER_NAMES)
-    preset = section.string("preset", d.preset, choices=tuple(PRESETS))
+    # The extended controller flies its own preset unless one is named.
+    default_preset = "extended" if name == "extended" else d.preset
+    preset = section.string("preset", default_preset, choices=tuple(PRESETS))
     base = PRESETS[preset]
     overrides = {
         key: section.number(key, getattr(base, key), positive=True)
@@ -138,6 +147,7 @@ def _controller(section: Section) -> ControllerConfig:
         gains=replace(base, **overrides),
         speed_m_s=section.number("speed_m_s", d.speed_m_s, positive=True, max=5.0),
         start=section.string("start", d.start, choices=("vehicle", "first_waypoint")),
+        extended=read_extended_options(section.section("extended")),
     )
     section.finish()
     return config
@@ -193,6 +203,7 @@ def parse_config(data: dict[str, object], source: str) -> ServiceConfig:
         loop=_loop(root.section("loop")),
         mission=_mission(root.section("mission")),
         telemetry=TelemetryConfig.from_section(root.section("telemetry")),
+        depth=DepthSettings.from_section(root.section("depth")),
         source=source,
     )
     root.finish()

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, fields
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from guidance.kinematics import wrap_angle
 from guidance.limits import Limits, RateLimiter
@@ -32,7 +32,11 @@ from guidance.shunting import ShuntingLayer, shunting_rate
 from guidance.smc import body_error, clip_error, smc_law
 from guidance.types import ZERO_COMMAND, Command, Pose
 
-CONTROLLER_NAMES = ("smc", "bio")
+if TYPE_CHECKING:
+    from guidance.extended import ExtendedOptions
+
+CONTROLLER_NAMES = ("smc", "bio", "extended")
+"""`extended` is the project's controller for a real vehicle (`guidance.extended`)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,8 +69,11 @@ PRESETS: dict[str, Gains] = {
     #               K1   K2   delta1 delta2 A1    A2    B1    B2    D1    D2
     "table1": Gains(2.0, 2.0, 0.08, 0.08, 12.0, 22.0, 15.0, 26.0, 15.0, 26.0),
     "table2": Gains(2.0, 2.0, 0.08, 0.08, 18.0, 48.0, 25.0, 25.0, 25.0, 25.0),
+    "extended": Gains(0.5, 2.0, 0.5, 0.3, 18.0, 48.0, 25.0, 25.0, 25.0, 25.0),
 }
-"""Table 1 (poly-line) and Table 2 (trapezoid) of the paper."""
+"""Table 1 (poly-line) and Table 2 (trapezoid) of the paper, and the extended controller's
+preset: Table 2's shunting layers with a gentle along-track law (`k1 = 0.5`, `delta1 = 0.5`)
+and the wide boundary layer `delta2 = 0.3` that a yaw-rate lag needs (DESIGN.md 2a)."""
 
 
 class Controller(Protocol):
@@ -332,10 +339,17 @@ class BioSmcController(_TrackingController):
         }
 
 
-def make_controller(name: str, gains: Gains, limits: Limits) -> Controller:
-    """A new controller by name (`CONTROLLER_NAMES`)."""
+def make_controller(
+    name: str, gains: Gains, limits: Limits, options: ExtendedOptions | None = None
+) -> Controller:
+    """A new controller by name (`CONTROLLER_NAMES`); `options` tune `extended` only."""
     if name == "smc":
         return SmcController(gains, limits)
     if name == "bio":
         return BioSmcController(gains, limits)
+    if name == "extended":
+        # Imported here: guidance.extended builds on this module's base class.
+        from guidance.extended import DEFAULT_OPTIONS, ExtendedController  # noqa: PLC0415
+
+        return ExtendedController(gains, limits, DEFAULT_OPTIONS if options is None else options)
     raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLER_NAMES)}")

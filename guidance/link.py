@@ -86,13 +86,15 @@ class _ChunkQueue:
         self._stats = stats
         self.closed = False
 
-    def put(self, data: bytes) -> None:
+    def put(self, data: bytes) -> bool:
+        """Queue a chunk; False when it was dropped (closed, or the queue is full)."""
         if self.closed:
-            return
+            return False
         if self._chunks.full():
             self._stats.rx_dropped_overflow += 1
-            return
+            return False
         self._chunks.put_nowait(data)
+        return True
 
     def end(self) -> None:
         if not self.closed:
@@ -122,12 +124,22 @@ class _UdpProtocol(asyncio.DatagramProtocol):
 
 
 class UdpTransport:
-    """UDP, listening (`udpin`, replies to the last peer heard) or sending (`udpout`)."""
+    """UDP, listening (`udpin`) or sending (`udpout`).
+
+    A listening transport replies to the last peer that sent a valid message (the `Link`
+    calls `confirm_sender` after parsing one): a stray datagram of garbage, or a frame
+    refused for its signature, does not redirect the replies to its sender.
+    """
+
+    datagrams = True
+    """Every datagram holds whole frames (a frame cut short ends with its datagram)."""
 
     def __init__(self, stats: LinkStats) -> None:
         self._queue = _ChunkQueue(stats)
         self._stats = stats
         self._transport: asyncio.DatagramTransport | None = None
+        self._senders: deque[tuple[str, int]] = deque()
+        self._last_sender: tuple[str, int] | None = None
         self.peer: tuple[str, int] | None = None
         self.local_address: tuple[str, int] = ("", 0)
 
@@ -154,13 +166,22 @@ class UdpTransport:
         self.local_address = transport.get_extra_info("sockname")[:2]
         return self
 
+    def _listening(self) -> bool:
+        return self._transport is not None and self._transport.get_extra_info("peername") is None
+
     def _received(self, data: bytes, addr: Any) -> None:
-        if self._transport is not None and self._transport.get_extra_info("peername") is None:
-            self.peer = (addr[0], addr[1])
-        self._queue.put(data)
+        if self._queue.put(data) and self._listening():
+            self._senders.append((addr[0], addr[1]))
 
     async def read(self) -> bytes:
-        return await self._queue.get()
+        data = await self._queue.get()
+        self._last_sender = self._senders.popleft() if self._senders else None
+        return data
+
+    def confirm_sender(self) -> None:
+        """The datagram read last held a valid message: reply to its sender from now on."""
+        if self._last_sender is not None:
+            self.peer = self._last_sender
 
     def write(self, data: bytes) -> None:
         if self._transport is None or self._queue.closed:
@@ -397,6 +418,10 @@ class Link:
         self.mav: Any = mavlink.MAVLink(None, source_system, source_component)
         self.mav.robust_parsing = True
         self._pending: deque[MavMessage] = deque()
+        self._datagrams = bool(getattr(transport, "datagrams", False))
+        self._confirm_sender: Callable[[], None] | None = getattr(
+            transport, "confirm_sender", None
+        )
 
     @property
     def source_system(self) -> int:
@@ -451,8 +476,21 @@ class Link:
         while not self._pending:
             data = await self.transport.read()
             self.stats.rx_bytes += len(data)
+            if self._datagrams:
+                self._new_datagram()
             self._parse(data)
+            if self._pending and self._confirm_sender is not None:
+                self._confirm_sender()
         return self._pending.popleft()
+
+    def _new_datagram(self) -> None:
+        """Forget a frame the previous datagram cut short (counted as bad), so that it cannot
+        swallow the frames of this one."""
+        mav = self.mav
+        if mav.buf_len() > 0:
+            self.stats.rx_bad_frames += 1
+        mav.buf, mav.buf_index = bytearray(), 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
 
     def _parse(self, data: bytes) -> None:
         try:

@@ -12,6 +12,10 @@ Definitions (so that results compare across implementations):
 - `t_0.1`: the first tick at which the cross-track distance is below 0.1 m (None if never);
 - after each interior vertex (from the time the reference passes it until it passes the next
   one, or the end of the run), the signed extreme of `r_c` (the value of largest magnitude).
+
+`vehicle_metrics` adds what the targets of issue 9 are stated in, for runs on the SITL stub's
+vehicle model: cross-track RMS over a fixed window, the per-tick yaw-rate steps (the
+chattering criterion), and how far the flown heading falls short of the commanded one.
 """
 
 from __future__ import annotations
@@ -93,4 +97,86 @@ def compute_metrics(trace: Trace) -> RunMetrics:
         final_error_m=math.hypot(trace.x_m[-1] - last_x, trace.y_m[-1] - last_y),
         time_within_0_1_m_s=near,
         turn_yaw_rate_extremes_rad_s=turn_extremes(trace),
+    )
+
+
+# --- beyond the paper: a real vehicle (issue 9) -------------------------------------------
+
+TRACKING_WINDOW_FROM_S = 5.0
+"""The fixed window of the targets starts this long after tracking starts and ends when the
+timing rule's reference reaches the last waypoint."""
+YAW_RATE_STEP_RAD_S = 0.15
+"""The chattering criterion: the yaw-rate command changes by at most this per 20 Hz tick."""
+
+
+@dataclass(frozen=True)
+class VehicleMetrics:
+    """Metrics of a run on the stub's vehicle model (`guidance.simulate.simulate_on_stub`).
+
+    Command steps are per tick of the run's control grid, from the zero command at rest, and
+    count only the ticks before the end setpoint took over (the tracking ticks).
+    """
+
+    window_rms_cross_track_m: float
+    window_max_cross_track_m: float
+    yaw_rate_steps_within: float  # fraction of ticks with |dr| <= YAW_RATE_STEP_RAD_S
+    yaw_rate_step_p95_rad_s: float  # 95th percentile of |dr| per tick
+    second_tick_yaw_rate_step_rad_s: float  # |r_1 - r_0|: the jump after engagement
+    peak_yaw_rate_step_rad_s: float
+    peak_surge_step_m_s: float
+    heading_shortfall_rad: float  # max |integral of (commanded - flown) yaw rate|
+    final_error_m: float  # distance to the last waypoint at the end of the run
+    hold_from_s: float | None  # when the end setpoint (position hold) took over
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+def window_cross_track(trace: Trace, from_s: float = TRACKING_WINDOW_FROM_S) -> list[float]:
+    """Cross-track distances from `from_s` until the timing rule's reference stops."""
+    path = trace.path
+    return [
+        path.distance_to_polyline_m(x, y)
+        for t, x, y in zip(trace.t_s, trace.x_m, trace.y_m, strict=True)
+        if from_s <= t <= path.duration_s
+    ]
+
+
+def percentile(values: Sequence[float], fraction: float) -> float:
+    """The smallest value with at least `fraction` of `values` at or below it (0 if empty)."""
+    ordered = sorted(values)
+    if not ordered:
+        return 0.0
+    return ordered[min(max(math.ceil(fraction * len(ordered)) - 1, 0), len(ordered) - 1)]
+
+
+def _rms(values: Sequence[float]) -> float:
+    return math.sqrt(math.fsum(v * v for v in values) / len(values)) if values else 0.0
+
+
+def vehicle_metrics(trace: Trace) -> VehicleMetrics:
+    tracking = len(trace.t_s)
+    if trace.hold_from_s is not None:
+        tracking = next(k for k, t in enumerate(trace.t_s) if t >= trace.hold_from_s)
+    yaw_steps = _differences_from_rest(trace.yaw_rate_rad_s[:tracking])
+    surge_steps = _differences_from_rest(trace.surge_m_s[:tracking])
+    shortfall, worst = 0.0, 0.0
+    flown = trace.flown_yaw_rate_rad_s or trace.yaw_rate_rad_s
+    for commanded, actual in zip(trace.yaw_rate_rad_s[:tracking], flown, strict=False):
+        shortfall += (commanded - actual) * trace.dt_s
+        worst = max(worst, abs(shortfall))
+    window = window_cross_track(trace)
+    last_x, last_y = trace.path.last_waypoint_m
+    within = sum(1 for step in yaw_steps if step <= YAW_RATE_STEP_RAD_S + 1e-9)
+    return VehicleMetrics(
+        window_rms_cross_track_m=_rms(window),
+        window_max_cross_track_m=max(window, default=0.0),
+        yaw_rate_steps_within=within / len(yaw_steps) if yaw_steps else 1.0,
+        yaw_rate_step_p95_rad_s=percentile(yaw_steps, 0.95),
+        second_tick_yaw_rate_step_rad_s=yaw_steps[1] if len(yaw_steps) > 1 else 0.0,
+        peak_yaw_rate_step_rad_s=max(yaw_steps, default=0.0),
+        peak_surge_step_m_s=max(surge_steps, default=0.0),
+        heading_shortfall_rad=worst,
+        final_error_m=math.hypot(trace.x_m[-1] - last_x, trace.y_m[-1] - last_y),
+        hold_from_s=trace.hold_from_s,
     )

@@ -4,7 +4,9 @@ speeds and control steps, written as `metrics.json`, `report.md` and PNG figures
 Every run flies the scenario's polyline on the kinematic model (eq 2) as a sampled-data
 loop (`guidance.simulate`) without actuator limits, as in the paper. `metrics.json` is an
 interface other tools read: `{"runs": [...], ...}`, one object per run with the fields of
-`RUN_FIELDS` (metric definitions in `guidance.metrics`).
+`RUN_FIELDS` (metric definitions in `guidance.metrics`). Given `Conditions`, the report also
+gets the section beyond the paper (`guidance.beyond`: limits, lag, current, the extended
+controller beside the paper's two) and `metrics.json` its `"beyond"` object.
 """
 
 from __future__ import annotations
@@ -14,13 +16,24 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from guidance.controllers import CONTROLLER_NAMES, make_controller
+from guidance.beyond import (
+    Conditions,
+    run_bias_study,
+    run_targets,
+    run_yaw_rate_study,
+    section_markdown,
+)
+from guidance.beyond import document as beyond_document
+from guidance.beyond import write_figures as write_beyond_figures
+from guidance.controllers import make_controller
 from guidance.figures import commands_figure, states_figure, trajectory_figure
 from guidance.limits import UNLIMITED
 from guidance.metrics import CROSS_TRACK_FROM_S, RunMetrics, compute_metrics
 from guidance.scenario import SCENARIO_NAMES, Scenario, load_scenario
 from guidance.simulate import SETTLE_S, Trace, simulate
 
+PAPER_CONTROLLERS = ("smc", "bio")
+"""The paper's two controllers: the grid that reproduces Section 6."""
 SPEEDS_M_S = (0.5, 1.0)
 DTS_S = (0.01, 0.05)
 
@@ -91,7 +104,7 @@ def run_grid(
         scenario = load_scenario(name)
         for speed_m_s in speeds_m_s:
             for dt_s in dts_s:
-                runs.extend(fly(scenario, c, speed_m_s, dt_s) for c in CONTROLLER_NAMES)
+                runs.extend(fly(scenario, c, speed_m_s, dt_s) for c in PAPER_CONTROLLERS)
     return runs
 
 
@@ -156,7 +169,7 @@ def _turns_table(runs: Sequence[Run]) -> list[str]:
             ", ".join(f"{r:+.2f}" for r in by_controller[c].metrics.turn_yaw_rate_extremes_rad_s)
             if c in by_controller
             else "-"
-            for c in CONTROLLER_NAMES
+            for c in PAPER_CONTROLLERS
         ]
         paper = ", ".join(f"{r:+.1f}" for r in PAPER_SMC_TURN_YAW_RATES_RAD_S.get(scenario, ()))
         lines.append(
@@ -229,13 +242,24 @@ def reproduce(
     scenarios: Sequence[str] = SCENARIO_NAMES,
     speeds_m_s: Sequence[float] = SPEEDS_M_S,
     dts_s: Sequence[float] = DTS_S,
+    beyond: Conditions | None = None,
 ) -> list[Path]:
-    """Run the grid and write `metrics.json`, `report.md` and the figures into `out_dir`."""
+    """Run the grid and write `metrics.json`, `report.md` and the figures into `out_dir`;
+    with `beyond`, also the section beyond the paper for the same scenarios."""
     runs = run_grid(scenarios, speeds_m_s, dts_s)
     out_dir.mkdir(parents=True, exist_ok=True)
     figures = write_figures(runs, out_dir)
+    document = metrics_document(runs)
+    report = report_markdown(runs, figures)
+    if beyond is not None:
+        targets = run_targets(beyond, scenarios)
+        yaw_rate, bias = run_yaw_rate_study(beyond), run_bias_study(beyond)
+        extra = write_beyond_figures(targets, out_dir)
+        document["beyond"] = beyond_document(targets, yaw_rate, bias)
+        report += "\n".join(section_markdown(beyond, targets, yaw_rate, bias, extra))
+        figures.extend(extra)
     metrics_path = out_dir / "metrics.json"
-    metrics_path.write_text(json.dumps(metrics_document(runs), indent=2) + "\n")
+    metrics_path.write_text(json.dumps(document, indent=2) + "\n")
     report_path = out_dir / "report.md"
-    report_path.write_text(report_markdown(runs, figures))
+    report_path.write_text(report)
     return [metrics_path, report_path, *figures]

@@ -26,6 +26,7 @@ from guidance import ardusub
 from guidance.config import ServiceConfig
 from guidance.controllers import Controller, make_controller
 from guidance.debughang import HangSwitch
+from guidance.depth import DepthProfile, VerticalSpeedLaw
 from guidance.engagement import ENGAGED_STATES, Inputs, State, next_state
 from guidance.geodesy import GeoPoint, NedPoint, ned_to_geo
 from guidance.link import Link, LinkClosedError, MavMessage, open_link
@@ -36,6 +37,7 @@ from guidance.pose_input import PoseAssembler, PoseProblem, PoseRejected, PoseSa
 from guidance.sdnotify import Notifier, WatchdogPolicy, feed_watchdog
 from guidance.telemetry import Telemetry
 from guidance.types import ZERO_COMMAND, Command
+from guidance.yaw_rate_quantizer import YawRateQuantizer
 
 log = logging.getLogger("guidance.service")
 
@@ -50,6 +52,10 @@ _RESEND_FRACTION = 0.9
 _MIN_PREPEND_M = 0.01
 # Noise on the link (garbage, foreign systems, unsigned frames) is logged at most this often.
 _NOISE_REPORT_S = 5.0
+# A pose this far ahead of the last one is used only once the next pose confirms the new
+# time: ArduPilot's time_boot_ms only counts up, so a lone jump is a corrupted or forged
+# timestamp (acted on, it would move the reference to the end of the mission at once).
+_TIME_JUMP_S = 1.0
 
 
 @dataclass
@@ -90,6 +96,20 @@ class _PathBase:
     prepended: bool
 
 
+def _flies_alike(a: Mission, b: Mission) -> bool:
+    """The same flight: waypoints, depths (unknown ones alike) and speeds."""
+
+    def depths(mission: Mission) -> tuple[float | None, ...]:
+        return tuple(d if math.isfinite(d) else None for d in mission.depths_m)
+
+    return (
+        a.waypoints_m == b.waypoints_m
+        and depths(a) == depths(b)
+        and a.leg_speeds_m_s == b.leg_speeds_m_s
+        and a.approach_speed_m_s == b.approach_speed_m_s
+    )
+
+
 class GuidanceService:
     """The daemon. `await run(stop)` flies until `stop` is set, then commands zero and exits."""
 
@@ -111,8 +131,20 @@ class GuidanceService:
         self.state = State.WAITING_FOR_AUTOPILOT
         self.fault_reason = ""
         self.controller: Controller = make_controller(
-            config.controller.name, config.controller.gains, config.limits
+            config.controller.name,
+            config.controller.gains,
+            config.limits,
+            config.controller.extended,
         )
+        # ArduSub flies yaw rates in whole deg/s: carry the truncated remainder forward.
+        self._yaw_quantizer = (
+            YawRateQuantizer(1.0 / config.autopilot.pose_rate_hz, config.limits.yaw_rate_max_rad_s)
+            if config.autopilot.whole_degree_yaw_rate
+            else None
+        )
+        self._depth_law = VerticalSpeedLaw(config.depth)
+        self._depth_profile: DepthProfile | None = None
+        self._vz_m_s = 0.0
         self._assembler = PoseAssembler(config.loop.max_pose_range_m)
         self._period_s = 1.0 / config.loop.setpoint_rate_hz
         self._start_wall = clock()
@@ -146,6 +178,7 @@ class GuidanceService:
         self._tasks: list[asyncio.Task[None]] = []
         self._reader_busy_since: float | None = None
         self._noise_seen = (0, 0, 0, 0)  # the current link's noise counts already added
+        self._jumped_to_s: float | None = None  # time of a pose that jumped ahead, unconfirmed
         self._noise_reported = (0, -math.inf)  # Counters.noise() and when, at the last report
 
     # ------------------------------------------------------------------ life cycle
@@ -343,11 +376,27 @@ class GuidanceService:
             self._on_pose_problem(problem)
 
     def _on_local_position(self, msg: MavMessage) -> None:
+        if self._unconfirmed_jump(msg.time_boot_ms / 1000.0):
+            return
         result = self._assembler.position(msg.time_boot_ms, msg.x, msg.y, msg.z)
         if isinstance(result, PoseRejected):
             self._on_pose_problem(result)
         else:
             self._on_pose(result)
+
+    def _unconfirmed_jump(self, t_s: float) -> bool:
+        """True for a pose more than `_TIME_JUMP_S` ahead of the last one that the pose
+        before it did not confirm (dropped and counted as rejected)."""
+        last = self.last_pose
+        if last is None or not t_s - last.t_s > _TIME_JUMP_S:
+            self._jumped_to_s = None
+            return False
+        previous, self._jumped_to_s = self._jumped_to_s, t_s
+        if previous is not None and 0.0 <= t_s - previous <= _TIME_JUMP_S:
+            return False  # two poses agree: the autopilot's time really moved on
+        self.counters.poses_rejected += 1
+        log.warning("pose time jumped %.3f s -> %.3f s: dropped until confirmed", last.t_s, t_s)
+        return True
 
     def _on_mission_message(self, msg: MavMessage) -> None:
         if self._watcher is not None and self._watcher.observe(msg):
@@ -408,7 +457,14 @@ class GuidanceService:
 
     def _control_step(self, sample: PoseSample) -> None:
         # The controller saturates and rate-limits its commands itself (config [limits]).
-        self._send_command(self.controller.step(sample.pose, sample.t_s), "track")
+        command = self.controller.step(sample.pose, sample.t_s)
+        if self._depth_profile is not None:
+            snapshot = self.controller.snapshot()
+            target_down_m = self._depth_profile.target_down_m(
+                int(snapshot["leg"]), snapshot["reference_x_m"], snapshot["reference_y_m"]
+            )
+            self._vz_m_s = self._depth_law.step(target_down_m, sample.down_m, sample.t_s)
+        self._send_command(command, "track")
         self._check_complete(sample)
 
     def _check_complete(self, sample: PoseSample) -> None:
@@ -435,7 +491,9 @@ class GuidanceService:
     def _final_hold_point(self, sample: PoseSample) -> NedPoint:
         assert self.mission is not None
         north, east = self.mission.waypoints_m[-1]
-        return NedPoint(north, east, sample.down_m)
+        depth_m = self.mission.depths_m[-1]
+        follow = self.config.depth.follow and math.isfinite(depth_m)
+        return NedPoint(north, east, depth_m if follow else sample.down_m)
 
     def _path_from(self, start: tuple[float, float], resumed: bool) -> ReferencePath | None:
         """The path from `start` (the vehicle, or the reference point when a mission is
@@ -454,7 +512,23 @@ class GuidanceService:
         if len(remaining) < 2:
             return None
         self._path_base = _PathBase(self._progress, prepend)
+        self._depth_profile = self._depth_profile_for(remaining, prepend)
         return ReferencePath(remaining, leg_speeds[: len(remaining) - 1])
+
+    def _depth_profile_for(
+        self, points: list[tuple[float, float]], prepended: bool
+    ) -> DepthProfile | None:
+        """Depth targets along the flown path (`[depth] follow`); unknown depths (terrain
+        frames) and a prepended start point take the vehicle's depth now."""
+        if not self.config.depth.follow or self.mission is None or self.last_pose is None:
+            return None
+        here_m = max(self.last_pose.down_m, 0.0)
+        depths = [
+            d if math.isfinite(d) else here_m for d in self.mission.depths_m[self._progress :]
+        ]
+        if prepended:
+            depths.insert(0, here_m)
+        return DepthProfile(points, depths[: len(points)])
 
     def _lead_in_speed(self, speeds: tuple[float, ...]) -> float:
         """Speed of the leg from the vehicle to the next waypoint: the mission's speed
@@ -486,6 +560,10 @@ class GuidanceService:
             self._mission_complete = True
             return False
         self.controller.start(path, sample.pose, sample.t_s)
+        self._depth_law.reset()
+        self._vz_m_s = 0.0
+        if self._yaw_quantizer is not None:
+            self._yaw_quantizer.reset()
         self._finished_since_t_s = None
         return True
 
@@ -507,7 +585,15 @@ class GuidanceService:
 
     def _update_state(self) -> None:
         previous = self.state
-        new = next_state(previous, self._inputs())
+        inputs = self._inputs()
+        new = next_state(previous, inputs)
+        engaged = previous in ENGAGED_STATES and inputs.guided_and_armed
+        if new is State.WAITING_FOR_MISSION and engaged:
+            # Still engaged, but the mission's frame is gone (the autopilot restarted and the
+            # EKF origin is being learnt again): zero until it is back, as in a fault, or the
+            # last command would stay in force meanwhile.
+            self.fault_reason = "EKF origin lost (autopilot restarted): waiting for it"
+            new = State.FAULT
         if new is State.TRACKING and previous is not State.TRACKING:
             assert self.last_pose is not None
             if not self._begin_tracking(self.last_pose, previous):
@@ -540,8 +626,16 @@ class GuidanceService:
     def _send_command(self, command: Command, reason: str) -> None:
         assert math.isfinite(command.surge_m_s) and math.isfinite(command.yaw_rate_rad_s)
         self.last_command = command
+        flying = reason in ("track", "resend")
+        wire, vz_m_s = command, self._vz_m_s if flying else 0.0
+        if self._yaw_quantizer is not None:
+            if flying and self.last_pose is not None:
+                yaw_rate = self._yaw_quantizer.quantize(command.yaw_rate_rad_s, self.last_pose.t_s)
+                wire = Command(command.surge_m_s, yaw_rate)
+            else:
+                self._yaw_quantizer.reset()
         if self.target is not None and self._send(
-            ardusub.surge_yaw_rate_setpoint(self._time_boot_ms(), self.target, command)
+            ardusub.surge_yaw_rate_setpoint(self._time_boot_ms(), self.target, wire, vz_m_s)
         ):
             self.counters.setpoints_sent += 1
         self._sent(reason, command, ardusub.TYPE_MASK_SURGE_YAW_RATE)
@@ -737,7 +831,7 @@ class GuidanceService:
             log.error("mission rejected: %s (%s)", exc, kept)
             self._event("mission_rejected", f"mission rejected: {exc}; {kept}", reason=str(exc))
             return
-        if self.mission is not None and mission.waypoints_m == self.mission.waypoints_m:
+        if self.mission is not None and _flies_alike(mission, self.mission):
             return
         self._set_mission(mission)
 

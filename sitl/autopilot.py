@@ -38,6 +38,7 @@ class VehicleState:
     command: Command  # surge through the water and yaw rate the vehicle flies now
     horizontal_target: HorizontalTarget
     yaw_target: YawTarget
+    down_m: float = 0.0  # depth below the surface
 
 
 class Autopilot:
@@ -57,6 +58,7 @@ class Autopilot:
         self.origin: GeoPoint | None = None
         self.home: GeoPoint | None = None
         self.mode = initial_mode
+        self.initial_mode = initial_mode
         self.armed = False
         self.prearm_fail = prearm_fail
         if origin is not None:
@@ -106,6 +108,14 @@ class Autopilot:
         self._update_activity()
         return int(m.MAV_RESULT_ACCEPTED)
 
+    def reboot(self) -> None:
+        """A restart: disarmed, in the initial mode, holding where the vehicle is (the
+        EKF origin, home and the vehicle's position survive; GUIDED targets do not)."""
+        self.armed = False
+        self.mode = self.initial_mode
+        self.model.hold()
+        self._update_activity()
+
     def set_origin(self, origin: GeoPoint) -> bool:
         """Set the EKF origin (and home, if unset) once; False if it was already set."""
         if self.origin is not None:
@@ -117,9 +127,12 @@ class Autopilot:
 
     def apply_setpoint(self, setpoint: Setpoint) -> Decision:
         """Read a SET_POSITION_TARGET_LOCAL_NED at the current time and act on it."""
-        decision = interpret(setpoint, self.model.pose, self.mode is GUIDED, self.guided_options)
+        model = self.model
+        decision = interpret(
+            setpoint, model.pose, self.mode is GUIDED, self.guided_options, model.down_m
+        )
         if decision.horizontal is not None and decision.yaw is not None:
-            self.model.set_targets(decision.horizontal, decision.yaw)
+            model.set_targets(decision.horizontal, decision.yaw, decision.vertical)
         return decision
 
     def state(self) -> VehicleState:
@@ -135,4 +148,5 @@ class Autopilot:
             command=Command(model.surge_m_s, model.yaw_rate_rad_s),
             horizontal_target=model.horizontal,
             yaw_target=model.yaw,
+            down_m=model.down_m,
         )

@@ -2,7 +2,8 @@
 
 Prints one line `sitl: ready sysid=N links=URL,URL,... speedup=S` on stdout once every
 link listens (with the ports actually bound), so scripts and tests can wait for it.
-SIGUSR1 pauses the pose streams, SIGUSR2 resumes them; SIGTERM and SIGINT exit 0.
+SIGUSR1 pauses the pose streams, SIGUSR2 resumes them, SIGHUP reboots the autopilot
+(silent for `reboot_s`, then time_boot_ms from 0, disarmed); SIGTERM and SIGINT exit 0.
 Configuration: `config/sitl.toml` (or `--config FILE`), then the flags below.
 """
 
@@ -119,6 +120,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--position-noise", type=_non_negative, metavar="M", help="position std")
     p.add_argument("--heading-noise", type=_non_negative, metavar="DEG", help="heading std")
     p.add_argument("--seed", type=int, help="noise seed")
+    p.add_argument(
+        "--signing-key", metavar="FILE", help="MAVLink 2 signing with this passphrase file"
+    )
+    p.add_argument(
+        "--reboot-s", type=_non_negative, metavar="S", help="how long a reboot (SIGHUP) is silent"
+    )
     p.add_argument("--prearm-fail", action="store_true", help="arming checks fail (force arms)")
     p.add_argument("--track-log", metavar="FILE", help="JSON lines of the true pose")
     p.add_argument("--setpoint-log", metavar="FILE", help="JSON lines of every setpoint")
@@ -143,6 +150,8 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
         ("track_log", "track_log"),
         ("setpoint_log", "setpoint_log"),
         ("instance", "instance"),
+        ("signing_key", "signing_key_file"),
+        ("reboot_s", "reboot_s"),
     ):
         if getattr(args, flag) is not None:
             changes[key] = getattr(args, flag)
@@ -196,6 +205,7 @@ async def run(config: SitlConfig) -> int:
         loop.add_signal_handler(signal.SIGINT, stop.set)
         loop.add_signal_handler(signal.SIGUSR1, sim.pause_pose_streams, True)
         loop.add_signal_handler(signal.SIGUSR2, sim.pause_pose_streams, False)
+        loop.add_signal_handler(signal.SIGHUP, sim.reboot)
         print(
             f"sitl: ready sysid={config.sysid} links={','.join(sim.bound_addresses)} "
             f"speedup={config.speedup:g}",
@@ -204,7 +214,7 @@ async def run(config: SitlConfig) -> int:
         await stop.wait()
         log.info("stopping")
     finally:
-        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1, signal.SIGUSR2):
+        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1, signal.SIGUSR2, signal.SIGHUP):
             loop.remove_signal_handler(sig)
         await sim.stop()
     return 0

@@ -36,10 +36,12 @@ class SitlConfig:
     sysid: int = 1
     compid: int = 1
     firmware_version: str = "4.5.7"
+    signing_key_file: str = ""  # MAVLink 2 signing on every link (guidance.signing key file)
     links: tuple[str, ...] = DEFAULT_LINKS
     instance: int = 0  # every port of `links` + 10 x instance, as ArduPilot's SITL
     speedup: float = 1.0
     track_rate_hz: float = 20.0
+    reboot_s: float = 4.0  # a reboot (SIGHUP, `SitlVehicle.reboot`) is silent this long
     scenario: str = ""  # "", "polyline", "trapezoid" or a scenario file
     start: Pose = DEFAULT_START  # used when no scenario is given
     origin: GeoPoint = DEFAULT_ORIGIN  # used when no scenario is given
@@ -146,6 +148,7 @@ def load_config(path: str | Path = DEFAULT_SITL_CONFIG) -> SitlConfig:
         flight_sw_version(firmware)
     except ValueError as exc:
         raise identity.error("firmware_version", str(exc)) from None
+    signing_key_file = identity.string("signing_key_file", "")
     identity.finish()
 
     links, instance = _links(root.section("links"))
@@ -153,6 +156,7 @@ def load_config(path: str | Path = DEFAULT_SITL_CONFIG) -> SitlConfig:
     time = root.section("time")
     speedup = time.number("speedup", 1.0, min=0.01, max=1000.0)
     track_rate_hz = time.number("track_rate_hz", 20.0, min=0.1, max=1000.0)
+    reboot_s = time.number("reboot_s", 4.0, min=0.0, max=600.0)
     time.finish()
 
     start = root.section("start")
@@ -217,10 +221,12 @@ def load_config(path: str | Path = DEFAULT_SITL_CONFIG) -> SitlConfig:
         sysid=sysid,
         compid=compid,
         firmware_version=firmware,
+        signing_key_file=signing_key_file,
         links=links,
         instance=instance,
         speedup=speedup,
         track_rate_hz=track_rate_hz,
+        reboot_s=reboot_s,
         scenario=scenario,
         start=pose,
         origin=origin,

@@ -7,6 +7,8 @@
   Used acceleration, or neither position nor velocity, is dropped.
 - Body-frame position and velocity are rotated into north-east by the yaw at receipt;
   offset frames add the vehicle's current position.
+- Depth: a used position's z is a depth target (offset frames: from the current depth),
+  otherwise the velocity's vz is a vertical velocity (NED: positive down).
 - Yaw and yaw rate (honoured from Sub 4.5): yaw alone turns to that heading, yaw with a
   rate turns at that rate, a rate alone turns at that rate until told otherwise, neither
   holds the heading. In BODY_OFFSET_NED the yaw is relative to the current heading.
@@ -25,10 +27,13 @@ from guidance.types import Pose
 from sitl.ardusub import BODY_FRAMES, OFFSET_FRAMES, SETPOINT_FRAMES, ardusub_yaw_rate
 from sitl.vehicle import (
     BodyVelocityTarget,
+    DepthTarget,
     HeadingTarget,
     HorizontalTarget,
     PositionTarget,
     VelocityTarget,
+    VerticalTarget,
+    VerticalVelocityTarget,
     YawRateTarget,
     YawTarget,
 )
@@ -118,6 +123,7 @@ class Decision:
     reason: str = ""
     horizontal: HorizontalTarget | None = None
     yaw: YawTarget | None = None
+    vertical: VerticalTarget | None = None
 
 
 def _dropped(reason: str) -> Decision:
@@ -133,8 +139,10 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(value) for value in values)
 
 
-def interpret(sp: Setpoint, pose: Pose, in_guided: bool, options: GuidedOptions) -> Decision:
-    """ArduSub's reading of one setpoint, given the pose at receipt and the mode."""
+def interpret(
+    sp: Setpoint, pose: Pose, in_guided: bool, options: GuidedOptions, down_m: float = 0.0
+) -> Decision:
+    """ArduSub's reading of one setpoint, given the pose and depth at receipt and the mode."""
     if not in_guided:
         return _dropped("not in GUIDED")
     if sp.frame not in SETPOINT_FRAMES:
@@ -157,6 +165,12 @@ def interpret(sp: Setpoint, pose: Pose, in_guided: bool, options: GuidedOptions)
 
     body = sp.frame in BODY_FRAMES
     horizontal: HorizontalTarget
+    vertical: VerticalTarget
+    if sp.uses_position:
+        offset = down_m if sp.frame in OFFSET_FRAMES else 0.0
+        vertical = DepthTarget(sp.z_m + offset)
+    else:
+        vertical = VerticalVelocityTarget(sp.vz_m_s)
     if sp.uses_position:
         north, east = _rotate(sp.x_m, sp.y_m, pose.yaw_rad) if body else (sp.x_m, sp.y_m)
         if sp.frame in OFFSET_FRAMES:
@@ -171,7 +185,7 @@ def interpret(sp: Setpoint, pose: Pose, in_guided: bool, options: GuidedOptions)
         horizontal = VelocityTarget(*_rotate(sp.vx_m_s, sp.vy_m_s, pose.yaw_rad))
     else:
         horizontal = VelocityTarget(sp.vx_m_s, sp.vy_m_s)
-    return Decision(True, "", horizontal, _yaw_target(sp, pose, options))
+    return Decision(True, "", horizontal, _yaw_target(sp, pose, options), vertical)
 
 
 def _yaw_target(sp: Setpoint, pose: Pose, options: GuidedOptions) -> YawTarget:

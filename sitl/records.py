@@ -26,6 +26,7 @@ class TrackSample:
     yaw_rate_rad_s: float
     mode: str
     armed: bool
+    down_m: float = 0.0  # depth below the surface
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,6 +8,12 @@ task advances the model, sends the streams that are due, records the true track 
 out stalled mission uploads. Everything here is the thin asyncio layer; the behaviour lives
 in the modules it calls.
 
+With `signing_key_file` every link signs what it sends and takes only frames signed with
+the same key (`Link.enable_signing`, link id = the link's index). `reboot()` restarts the
+autopilot as a power cycle would: silent for `reboot_s` of simulation time (nothing sent,
+everything received ignored), then back with time_boot_ms from 0, only the configured
+streams (the requested ones are forgotten), the initial mode and disarmed.
+
     async with SitlVehicle(SitlConfig(links=("udpin:127.0.0.1:0",))) as sim:
         url = sim.bound_addresses[0]          # the real port
         ...
@@ -29,6 +35,7 @@ from guidance.geodesy import GeoPoint
 from guidance.link import Link, LinkClosedError, MavMessage, open_link, parse_link_url
 from guidance.link import mavlink_dialect as m
 from guidance.scenario import load_scenario
+from guidance.signing import read_key_file
 from sitl.ardusub import AUTO, mode_by_name
 from sitl.autopilot import Autopilot, VehicleState
 from sitl.badinput import BadInputLog
@@ -131,6 +138,8 @@ class SitlVehicle:
         self._setpoint_log: JsonLinesWriter | None = None
         self._next_track_s = 0.0
         self._pose_paused = False
+        self._down_until_s: float | None = None  # rebooting: silent until then (sim time)
+        self.boots = 0
         self._mission_version = self.mission.version
 
     # -- public API -----------------------------------------------------------------------
@@ -166,11 +175,35 @@ class SitlVehicle:
         self._pose_paused = paused
         log.info("pose streams %s", "paused" if paused else "resumed")
 
+    def reboot(self) -> None:
+        """Restart the autopilot (see the module doc); the vehicle stays where it is."""
+        now_s = self.clock.now_s()
+        self.autopilot.advance_to(now_s)
+        self.autopilot.reboot()
+        self._down_until_s = now_s + self.config.reboot_s
+        log.info("rebooting: silent for %.1f s", self.config.reboot_s)
+
+    def _boot(self, now_s: float) -> None:
+        self._down_until_s = None
+        self.boots += 1
+        self.telemetry.reboot(now_s)
+        for port in self._ports:
+            port.streams = StreamSchedule()
+            self._start_streams(port.streams, now_s)
+        log.info("booted (boot %d): %s, disarmed", self.boots, self.autopilot.mode.name)
+
+    @property
+    def rebooting(self) -> bool:
+        return self._down_until_s is not None
+
     async def start(self) -> None:
         config = self.config
+        key = read_key_file(config.signing_key_file) if config.signing_key_file else None
         try:
             for index, url in enumerate(shifted_links(config.links, config.instance)):
                 link = await open_link(url, config.sysid, config.compid)
+                if key is not None:
+                    link.enable_signing(key, link_id=index)
                 self._ports.append(_Port(index, link, StreamSchedule()))
         except BaseException:
             self._close_links()
@@ -187,12 +220,13 @@ class SitlVehicle:
         for task in self._tasks:
             task.add_done_callback(_report_failure)
         log.info(
-            "sysid %d serving %s at speedup %g, %s, mission of %d items",
+            "sysid %d serving %s at speedup %g, %s, mission of %d items%s",
             config.sysid,
             ", ".join(self.bound_addresses),
             config.speedup,
             "EKF origin set" if self.autopilot.origin else "no EKF origin",
             self.mission.count - 1,
+            ", signing" if key is not None else "",
         )
 
     async def stop(self) -> None:
@@ -226,7 +260,7 @@ class SitlVehicle:
                 port.link.close()
         self._ports = []
 
-    def _start_streams(self, streams: StreamSchedule) -> None:
+    def _start_streams(self, streams: StreamSchedule, now_s: float = 0.0) -> None:
         config = self.config
         rates = {
             m.MAVLINK_MSG_ID_HEARTBEAT: config.heartbeat_hz,
@@ -237,7 +271,7 @@ class SitlVehicle:
             rates.update(dict.fromkeys(POSE_MESSAGES, config.gcs_rate_hz))
         for message_id, rate_hz in rates.items():
             if rate_hz > 0.0:
-                streams.set_interval(message_id, 1.0 / rate_hz, 0.0)
+                streams.set_interval(message_id, 1.0 / rate_hz, now_s)
 
     def _home(self) -> GeoPoint:
         home = self.autopilot.home
@@ -290,6 +324,8 @@ class SitlVehicle:
                 log.info("link %s closed", port.link.url)
                 return
             self._count_link_noise(port)
+            if self.rebooting:
+                continue  # a rebooting autopilot hears nothing
             try:
                 self._handle(port, msg)
             except Exception as exc:  # a message this stub mishandles must not stop it
@@ -404,6 +440,7 @@ class SitlVehicle:
             model.yaw_rate_rad_s,
             self.autopilot.mode.name,
             self.autopilot.armed,
+            model.down_m,
         )
         self._track.append(sample)
         if self._track_log is not None:
@@ -418,8 +455,12 @@ class SitlVehicle:
                 self._record_track()
                 self._next_track_s += period_s
             self.autopilot.advance_to(now_s)
+            if self._down_until_s is not None and now_s >= self._down_until_s:
+                self._boot(now_s)
             for port in self._ports:
                 self._count_link_noise(port)
+                if self.rebooting:
+                    continue
                 for message_id in port.streams.due(now_s):
                     if self._pose_paused and message_id in POSE_MESSAGES:
                         continue
@@ -427,11 +468,18 @@ class SitlVehicle:
                     if msg is not None:
                         self._send(port, msg)
             wall_s = self.clock.wall_s()
-            self._send_outgoing(self.protocol.poll(wall_s))
-            next_sim_s = min(
-                [self._next_track_s]
-                + [due for port in self._ports if (due := port.streams.next_due_s()) is not None]
-            )
+            if self._down_until_s is not None:
+                next_sim_s = min(self._next_track_s, self._down_until_s)
+            else:
+                self._send_outgoing(self.protocol.poll(wall_s))
+                next_sim_s = min(
+                    [self._next_track_s]
+                    + [
+                        due
+                        for port in self._ports
+                        if (due := port.streams.next_due_s()) is not None
+                    ]
+                )
             delay_s = min(_MAX_TICK_S, self.clock.wall_delay_s(next_sim_s - now_s))
             deadline = self.protocol.next_deadline_s()
             if deadline is not None:

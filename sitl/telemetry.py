@@ -2,10 +2,11 @@
 
 Identity (HEARTBEAT, SYS_STATUS, AUTOPILOT_VERSION), pose (ATTITUDE with yawspeed,
 LOCAL_POSITION_NED, GLOBAL_POSITION_INT), the EKF origin and home, and MISSION_CURRENT.
-Timestamps are simulation time since start. Reported position and heading carry optional
-Gaussian noise from a seeded generator; the truth stays in the model. LOCAL_POSITION_NED
-and GLOBAL_POSITION_INT exist only once an EKF origin is set, as on ArduSub; GPS_GLOBAL_ORIGIN
-and HOME_POSITION only once those are set. Pure: builds message objects, sends nothing.
+Timestamps are simulation time since boot (the start, or the last `reboot`). Reported
+position and heading carry optional Gaussian noise from a seeded generator; the truth stays
+in the model. LOCAL_POSITION_NED and GLOBAL_POSITION_INT exist only once an EKF origin is
+set, as on ArduSub; GPS_GLOBAL_ORIGIN and HOME_POSITION only once those are set. Pure:
+builds message objects, sends nothing.
 """
 
 from __future__ import annotations
@@ -73,6 +74,14 @@ class TelemetryBuilder:
         self.noise = noise
         self._rng = random.Random(noise.seed)
         self._sw_version = flight_sw_version(firmware_version)
+        self.boot_s = 0.0  # simulation time of the last boot: time_boot_ms counts from it
+
+    def reboot(self, now_s: float) -> None:
+        """The autopilot boots at `now_s`: time_boot_ms starts over from 0."""
+        self.boot_s = now_s
+
+    def _since_boot_s(self, ap: Autopilot) -> float:
+        return max(0.0, ap.time_s - self.boot_s)
 
     def _noisy(self, std: float) -> float:
         return self._rng.gauss(0.0, std) if std > 0.0 else 0.0
@@ -146,7 +155,7 @@ class TelemetryBuilder:
             ap.model.pose.yaw_rad + self._noisy(self.noise.heading_std_rad), math.tau
         )
         return m.MAVLink_attitude_message(
-            _time_boot_ms(ap.time_s), 0.0, 0.0, yaw, 0.0, 0.0, ap.model.yaw_rate_rad_s
+            _time_boot_ms(self._since_boot_s(ap)), 0.0, 0.0, yaw, 0.0, 0.0, ap.model.yaw_rate_rad_s
         )
 
     def _reported_position(self, ap: Autopilot) -> tuple[float, float]:
@@ -158,27 +167,34 @@ class TelemetryBuilder:
             return None
         north, east = self._reported_position(ap)
         vn, ve = ap.model.ground_velocity_m_s
+        model = ap.model
         return m.MAVLink_local_position_ned_message(
-            _time_boot_ms(ap.time_s), north, east, 0.0, vn, ve, 0.0
+            _time_boot_ms(self._since_boot_s(ap)),
+            north,
+            east,
+            model.down_m,
+            vn,
+            ve,
+            model.vertical_velocity_m_s if model.active else 0.0,
         )
 
     def global_position(self, ap: Autopilot) -> MavMessage | None:
         if ap.origin is None:
             return None
         north, east = self._reported_position(ap)
-        point = ned_to_geo(NedPoint(north, east, 0.0), ap.origin)
+        point = ned_to_geo(NedPoint(north, east, ap.model.down_m), ap.origin)
         home_alt_m = ap.home.alt_m if ap.home is not None else ap.origin.alt_m
         vn, ve = ap.model.ground_velocity_m_s
         heading_deg = math.degrees(ap.model.pose.yaw_rad + self._noisy(self.noise.heading_std_rad))
         return m.MAVLink_global_position_int_message(
-            _time_boot_ms(ap.time_s),
+            _time_boot_ms(self._since_boot_s(ap)),
             _e7(point.lat_deg),
             _e7(point.lon_deg),
             round(point.alt_m * 1000.0),
             round((point.alt_m - home_alt_m) * 1000.0),
             round(vn * 100.0),
             round(ve * 100.0),
-            0,
+            round((ap.model.vertical_velocity_m_s if ap.model.active else 0.0) * 100.0),
             round(heading_deg * 100.0) % 36000,
         )
 
@@ -189,7 +205,7 @@ class TelemetryBuilder:
             _e7(ap.origin.lat_deg),
             _e7(ap.origin.lon_deg),
             round(ap.origin.alt_m * 1000.0),
-            int(ap.time_s * 1e6),
+            int(self._since_boot_s(ap) * 1e6),
         )
 
     def home(self, ap: Autopilot) -> MavMessage | None:
@@ -207,5 +223,5 @@ class TelemetryBuilder:
             0.0,
             0.0,
             0.0,
-            int(ap.time_s * 1e6),
+            int(self._since_boot_s(ap) * 1e6),
         )

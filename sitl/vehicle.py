@@ -11,7 +11,11 @@ and the yaw rate. The vehicle follows a horizontal target and a yaw target:
   controller does (a feed-forward velocity moves the point, for position+velocity targets);
 
 and a yaw target (`YawRateTarget`, or `HeadingTarget` slewed at a bounded rate). A constant
-ocean current `(c_n, c_e)` adds to the ground velocity (the paper's future work).
+ocean current `(c_n, c_e)` adds to the ground velocity (the paper's future work). Depth
+(`down_m`, metres below the surface, never above it) follows a vertical target of its own,
+decoupled from the horizontal motion: `DepthTarget` (drive to a depth at bounded speed and
+hold it) or `VerticalVelocityTarget` (NED vz), with the velocity lag; the vehicle starts at
+the surface holding its depth.
 
 With no lag and a velocity target held over a step the motion is integrated in closed form
 (`guidance.kinematics.propagate` for eq 2), so the result does not depend on how the time
@@ -46,6 +50,9 @@ class ModelOptions:
     heading_rate_rad_s: float = math.radians(60.0)  # heading controller: default slew
     velocity_timeout_s: float = 3.0  # velocity targets are zeroed after this
     max_substep_s: float = 0.01
+    depth_gain_1_s: float = 1.0  # depth targets: vertical speed per metre of error
+    depth_speed_m_s: float = 0.5  # depth targets: top vertical speed
+    max_vertical_speed_m_s: float = math.inf  # vertical speed limit
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +99,23 @@ class HeadingTarget:
 
 YawTarget = YawRateTarget | HeadingTarget
 
+
+@dataclass(frozen=True, slots=True)
+class DepthTarget:
+    """A depth to reach and hold (metres below the surface)."""
+
+    down_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class VerticalVelocityTarget:
+    """A vertical velocity, positive down (NED vz)."""
+
+    down_m_s: float
+
+
+VerticalTarget = DepthTarget | VerticalVelocityTarget
+
 HOLD_YAW = YawRateTarget(0.0)
 
 
@@ -136,19 +160,30 @@ class VehicleModel:
         self.yaw: YawTarget = HOLD_YAW
         self.velocity_expires_s: float | None = None
         self.active = False
+        self.down_m = 0.0
+        self.vertical_velocity_m_s = 0.0  # positive down
+        self.vertical: VerticalTarget = DepthTarget(0.0)
 
     # -- targets --------------------------------------------------------------------------
 
-    def set_targets(self, horizontal: HorizontalTarget, yaw: YawTarget) -> None:
-        """New targets; any velocity in them expires after `velocity_timeout_s`."""
+    def set_targets(
+        self,
+        horizontal: HorizontalTarget,
+        yaw: YawTarget,
+        vertical: VerticalTarget | None = None,
+    ) -> None:
+        """New targets; any velocity in them expires after `velocity_timeout_s`. Without a
+        vertical target the vehicle holds the depth it has."""
         self.horizontal = horizontal
         self.yaw = yaw
+        self.vertical = DepthTarget(self.down_m) if vertical is None else vertical
         self.velocity_expires_s = self.time_s + self.options.velocity_timeout_s
 
     def hold(self) -> None:
         """Hold the current position and heading (what GUIDED starts with)."""
         self.horizontal = PositionTarget(self.pose.x_m, self.pose.y_m)
         self.yaw = HOLD_YAW
+        self.vertical = DepthTarget(self.down_m)
         self.velocity_expires_s = None
 
     def set_active(self, active: bool) -> None:
@@ -156,6 +191,7 @@ class VehicleModel:
         self.active = active
         if not active:
             self.velocity_n_m_s = self.velocity_e_m_s = self.yaw_rate_rad_s = 0.0
+            self.vertical_velocity_m_s = 0.0
 
     @property
     def ground_velocity_m_s(self) -> tuple[float, float]:
@@ -200,11 +236,14 @@ class VehicleModel:
             self.horizontal = BodyVelocityTarget(0.0, 0.0)
         else:
             self.horizontal = replace(target, north_m_s=0.0, east_m_s=0.0)
+        if isinstance(self.vertical, VerticalVelocityTarget):
+            self.vertical = VerticalVelocityTarget(0.0)
         self.velocity_expires_s = None
 
     def _advance_span(self, dt_s: float) -> None:
         if dt_s <= 0.0 or not self.active:
             return
+        self._advance_vertical(dt_s)
         opts = self.options
         closed_loop = isinstance(self.horizontal, PositionTarget) or isinstance(
             self.yaw, HeadingTarget
@@ -215,6 +254,40 @@ class VehicleModel:
         steps = max(1, math.ceil(dt_s / opts.max_substep_s))
         for _ in range(steps):
             self._substep(dt_s / steps)
+
+    def _vertical_settled(self) -> bool:
+        """Nothing moves vertically (a reached depth snaps to its target)."""
+        target, speed = self.vertical, self.vertical_velocity_m_s
+        if isinstance(target, VerticalVelocityTarget):
+            return target.down_m_s == 0.0 and abs(speed) < 1e-9
+        goal = max(target.down_m, 0.0)
+        if abs(goal - self.down_m) < 1e-6 and abs(speed) < 1e-6:
+            self.down_m, self.vertical_velocity_m_s = goal, 0.0
+            return True
+        return False
+
+    def _advance_vertical(self, dt_s: float) -> None:
+        """Depth over `dt_s` under the vertical target, with the velocity lag, in sub-steps
+        each exact for its held demand; the surface stops the vehicle."""
+        if self._vertical_settled():
+            return
+        opts, target = self.options, self.vertical
+        steps = max(1, math.ceil(dt_s / opts.max_substep_s))
+        step_s = dt_s / steps
+        for _ in range(steps):
+            if isinstance(target, VerticalVelocityTarget):
+                demand = target.down_m_s
+            else:
+                error = max(target.down_m, 0.0) - self.down_m
+                demand = _clamp(opts.depth_gain_1_s * error, opts.depth_speed_m_s)
+            demand = _clamp(demand, opts.max_vertical_speed_m_s)
+            self.vertical_velocity_m_s, mean = _lagged(
+                self.vertical_velocity_m_s, demand, opts.surge_lag_s, step_s
+            )
+            self.down_m += mean * step_s
+            if self.down_m < 0.0:
+                self.down_m = 0.0
+                self.vertical_velocity_m_s = max(self.vertical_velocity_m_s, 0.0)
 
     def _limited_rate(self, rate_rad_s: float) -> float:
         return _clamp(rate_rad_s, self.options.max_yaw_rate_rad_s)
