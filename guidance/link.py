@@ -419,9 +419,7 @@ class Link:
         self.mav.robust_parsing = True
         self._pending: deque[MavMessage] = deque()
         self._datagrams = bool(getattr(transport, "datagrams", False))
-        self._confirm_sender: Callable[[], None] | None = getattr(
-            transport, "confirm_sender", None
-        )
+        self._confirm_sender: Callable[[], None] | None = getattr(transport, "confirm_sender", None)
 
     @property
     def source_system(self) -> int:
