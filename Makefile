@@ -17,7 +17,7 @@ demo: $(STAMP)
 	$(BIN)/guidance demo --out out/demo
 
 reproduce: $(STAMP)
-	$(BIN)/guidance reproduce --out out/reproduce
+	$(BIN)/guidance reproduce --out out/reproduce --beyond
 
 test: $(STAMP)
 	$(BIN)/ruff check .
