@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench reproduce clean
+.PHONY: demo test bench reproduce reliability clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,10 @@ test: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 	$(BIN)/pytest
+
+reliability: $(STAMP)
+	$(BIN)/pytest tests/test_reliability_*.py -s
+	$(BIN)/python tests/reliability_report.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py

@@ -7,15 +7,18 @@ against one transport works against every other.
 
 URLs are spelled as `mavutil` spells them:
 
-- `udpin:HOST:PORT`  listen on HOST:PORT, reply to the last peer heard (as mavutil and
-  ArduPilot do; what is sent before any peer was heard is dropped and counted),
+- `udpin:HOST:PORT`  listen on HOST:PORT, reply to the last peer heard sending a valid
+  message (garbage or a frame refused for its signature does not count; what is sent
+  before any peer was heard is dropped and counted),
 - `udpout:HOST:PORT` send to HOST:PORT, receive the replies,
 - `tcp:HOST:PORT`    TCP client (BlueOS 127.0.0.1:5777, ArduPilot SITL 5760/5762),
 - `tcpin:HOST:PORT`  TCP server, every connected client hears everything,
 - `serial:DEVICE:BAUD` (or `DEVICE,BAUD` / a bare `/dev/...` path) a serial port, raw 8N1.
 
 Noise on the wire (bytes that do not frame, frames whose CRC fails, message ids outside the
-dialect) is dropped and counted in `LinkStats`; it never reaches the caller.
+dialect, with signing on: unsigned or badly signed frames) is dropped and counted in
+`LinkStats`; it never reaches the caller. On UDP a frame never spans datagrams, so every
+datagram is parsed afresh: a frame cut short cannot swallow the next datagram's frames.
 """
 
 from __future__ import annotations
