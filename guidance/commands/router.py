@@ -27,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         action="append",
         required=True,
         metavar="ENDPOINT",
-        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 for the shore network (repeatable)",
+        help="endpoint to listen on, e.g. tcp/SHORE_IP:7447 for the shore network (repeatable)",
     )
     parser.add_argument(
         "--connect", action="append", default=[], metavar="ENDPOINT", help="another router to join"
