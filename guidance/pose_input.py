@@ -10,7 +10,10 @@ Pure code: the service feeds it message fields with the autopilot's `time_boot_m
 returns a `PoseSample` for every new position, or says why the input cannot be flown on
 (NaN, infinite, absurdly far, time going backwards). A jump back in time of more than
 `reboot_backstep_s` means the autopilot restarted; smaller steps back are reordered UDP
-packets and are dropped.
+packets and are dropped. A position more than `jump_ahead_s` ahead of the previous one is
+used only once the next position confirms the new time: ArduPilot's time_boot_ms only
+counts up, so a lone jump is a corrupted or forged timestamp (acted on, it would move the
+reference to the end of the mission at once).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ class PoseProblem(Enum):
     STALE_ORDER = "pose older than the previous one (reordered packet), dropped"
     NO_ATTITUDE = "no ATTITUDE received yet"
     REBOOT = "autopilot time went backwards: autopilot restarted"
+    TIME_JUMP = "pose time jumped ahead, dropped until the next pose confirms it"
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,9 +57,13 @@ class PoseRejected:
 class PoseAssembler:
     """Combines LOCAL_POSITION_NED (position) with the latest ATTITUDE (yaw)."""
 
-    def __init__(self, max_range_m: float, reboot_backstep_s: float = 1.0) -> None:
+    def __init__(
+        self, max_range_m: float, reboot_backstep_s: float = 1.0, jump_ahead_s: float = 1.0
+    ) -> None:
         self._max_range_m = max_range_m
         self._reboot_backstep_s = reboot_backstep_s
+        self._jump_ahead_s = jump_ahead_s
+        self._jumped_to_s: float | None = None  # time of a jump ahead not yet confirmed
         self._yaw_rad: float | None = None
         self._yaw_rate_rad_s = 0.0
         self._last_position_t_s: float | None = None
@@ -66,6 +74,18 @@ class PoseAssembler:
         self._yaw_rad = None
         self._last_position_t_s = None
         self._last_attitude_t_s = None
+        self._jumped_to_s = None
+
+    def _jumped_ahead(self, t_s: float) -> PoseRejected | None:
+        """A lone position far ahead of the previous one, unless the one before it agreed."""
+        last = self._last_position_t_s
+        if last is None or not t_s - last > self._jump_ahead_s:
+            self._jumped_to_s = None
+            return None
+        previous, self._jumped_to_s = self._jumped_to_s, t_s
+        if previous is not None and 0.0 <= t_s - previous <= self._jump_ahead_s:
+            return None  # two positions agree: the autopilot's time really moved on
+        return PoseRejected(PoseProblem.TIME_JUMP, f"{last:.3f} s -> {t_s:.3f} s")
 
     def _went_back(self, previous: float | None, t_s: float) -> PoseRejected | None:
         if previous is None or t_s >= previous:
@@ -95,6 +115,8 @@ class PoseAssembler:
         t_s = time_boot_ms / 1000.0
         if (back := self._went_back(self._last_position_t_s, t_s)) is not None:
             return back
+        if (jump := self._jumped_ahead(t_s)) is not None:
+            return jump
         if not (math.isfinite(x_m) and math.isfinite(y_m) and math.isfinite(z_m)):
             return PoseRejected(PoseProblem.NOT_FINITE, f"x {x_m}, y {y_m}, z {z_m}")
         if math.hypot(x_m, y_m) > self._max_range_m or abs(z_m) > self._max_range_m:

@@ -52,10 +52,6 @@ _RESEND_FRACTION = 0.9
 _MIN_PREPEND_M = 0.01
 # Noise on the link (garbage, foreign systems, unsigned frames) is logged at most this often.
 _NOISE_REPORT_S = 5.0
-# A pose this far ahead of the last one is used only once the next pose confirms the new
-# time: ArduPilot's time_boot_ms only counts up, so a lone jump is a corrupted or forged
-# timestamp (acted on, it would move the reference to the end of the mission at once).
-_TIME_JUMP_S = 1.0
 
 
 @dataclass
@@ -178,7 +174,6 @@ class GuidanceService:
         self._tasks: list[asyncio.Task[None]] = []
         self._reader_busy_since: float | None = None
         self._noise_seen = (0, 0, 0, 0)  # the current link's noise counts already added
-        self._jumped_to_s: float | None = None  # time of a pose that jumped ahead, unconfirmed
         self._noise_reported = (0, -math.inf)  # Counters.noise() and when, at the last report
 
     # ------------------------------------------------------------------ life cycle
@@ -376,27 +371,11 @@ class GuidanceService:
             self._on_pose_problem(problem)
 
     def _on_local_position(self, msg: MavMessage) -> None:
-        if self._unconfirmed_jump(msg.time_boot_ms / 1000.0):
-            return
         result = self._assembler.position(msg.time_boot_ms, msg.x, msg.y, msg.z)
         if isinstance(result, PoseRejected):
             self._on_pose_problem(result)
         else:
             self._on_pose(result)
-
-    def _unconfirmed_jump(self, t_s: float) -> bool:
-        """True for a pose more than `_TIME_JUMP_S` ahead of the last one that the pose
-        before it did not confirm (dropped and counted as rejected)."""
-        last = self.last_pose
-        if last is None or not t_s - last.t_s > _TIME_JUMP_S:
-            self._jumped_to_s = None
-            return False
-        previous, self._jumped_to_s = self._jumped_to_s, t_s
-        if previous is not None and 0.0 <= t_s - previous <= _TIME_JUMP_S:
-            return False  # two poses agree: the autopilot's time really moved on
-        self.counters.poses_rejected += 1
-        log.warning("pose time jumped %.3f s -> %.3f s: dropped until confirmed", last.t_s, t_s)
-        return True
 
     def _on_mission_message(self, msg: MavMessage) -> None:
         if self._watcher is not None and self._watcher.observe(msg):
@@ -421,6 +400,9 @@ class GuidanceService:
             self._on_reboot(problem.detail)
             return
         self.counters.poses_rejected += 1
+        if problem.problem is PoseProblem.TIME_JUMP:
+            log.warning("pose time jumped %s: dropped until confirmed", problem.detail)
+            return
         self._pose_fault(f"{problem.problem.value}: {problem.detail}")
 
     def _pose_fault(self, reason: str) -> None:

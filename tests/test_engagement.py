@@ -93,3 +93,15 @@ def test_yaw_carried_to_the_position_timestamp() -> None:
     assert math.isclose(sample.pose.yaw_rad, 0.25)
     late = poses.position(2000, 0.0, 0.0, 0.0)  # attitude stream stalled: no extrapolation
     assert isinstance(late, PoseSample) and late.pose.yaw_rad == 0.2
+
+
+def test_lone_jump_ahead_dropped_until_confirmed() -> None:
+    poses = PoseAssembler(max_range_m=1000.0)
+    poses.attitude(1000, 0.0)
+    assert isinstance(poses.position(1000, 0.0, 0.0, 0.0), PoseSample)
+    forged = poses.position(1_001_000, 9.0, 9.0, 0.0)  # 1000 s ahead, alone
+    assert isinstance(forged, PoseRejected) and forged.problem is PoseProblem.TIME_JUMP
+    assert isinstance(poses.position(1020, 0.0, 0.0, 0.0), PoseSample)  # the real stream
+    # A genuine gap (the stream paused 3 s): the next pose confirms the new time.
+    assert isinstance(poses.position(4020, 1.0, 0.0, 0.0), PoseRejected)
+    assert isinstance(poses.position(4040, 1.0, 0.0, 0.0), PoseSample)
