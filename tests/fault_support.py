@@ -21,7 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from e2e_support import SPEEDUP, Flight, Pilot, ServiceProcess, free_udp_port
+from e2e_support import SPEEDUP, Flight, Pilot, ServiceProcess
+from ports import free_udp_port
 
 from guidance.link import open_link
 from guidance.signing import read_key_file

@@ -106,12 +106,6 @@ def watchdog_gaps_s(notifications: Sequence[Notification], since_s: float) -> li
     return [b - a for a, b in itertools.pairwise(times)]
 
 
-def free_tcp_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 def service_config(link: str, telemetry_port: int | None) -> str:
     """A service configuration that engages the stub itself and flies its mission."""
     telemetry = (

@@ -7,7 +7,6 @@ import contextlib
 import os
 import select
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -21,13 +20,6 @@ from guidance.zenoh_session import close_session, open_session
 PUBLISHER_SCRIPT = Path(__file__).with_name("telemetry_publisher.py")
 TIMEOUT_S = 30.0
 """Generous bound for anything to happen: the machine is shared and loaded."""
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
 
 
 def endpoint(port: int) -> str:

@@ -25,8 +25,9 @@ from fault_support import (
     is_zero,
     wait_until,
 )
+from ports import free_tcp_port
 from reliability_cases import record
-from telemetry_support import endpoint, free_port
+from telemetry_support import endpoint
 
 from guidance.link import MavMessage
 from guidance.mission import mission_items_from_local
@@ -195,7 +196,7 @@ async def test_hostile_missions_are_rejected(
     request: pytest.FixtureRequest, tmp_path: Path
 ) -> None:
     origin = load_scenario("polyline").origin
-    port = free_port()
+    port = free_tcp_port()
     outcomes: list[str] = []
     async with fault_flight(tmp_path, telemetry_port=port) as f:
         events = EventLog(port)

@@ -15,16 +15,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from e2e_support import (
-    MANUAL,
-    SPEEDUP,
-    Flight,
-    Pilot,
-    ServiceProcess,
-    flight,
-    free_tcp_port,
-    free_udp_port,
-)
+from e2e_support import MANUAL, SPEEDUP, Flight, Pilot, ServiceProcess, flight
+from ports import free_tcp_port, free_udp_port
 
 from guidance.controllers import make_controller
 from guidance.limits import Limits

@@ -15,7 +15,8 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from notify_flight import flying_service, free_tcp_port
+from notify_flight import flying_service
+from ports import free_tcp_port
 from unit_sandbox import sandboxed, unit_settings
 
 from guidance.cli import build_parser

@@ -12,10 +12,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from ports import free_tcp_port
 from telemetry_support import (
     endpoint,
     finish,
-    free_port,
     guidance,
     read_line,
     reaped,
@@ -49,7 +49,7 @@ def text_of(path: Path) -> str:
 def test_the_liveliness_token_vanishes_when_the_publisher_process_is_killed(
     tmp_path: Path,
 ) -> None:
-    port = free_port()
+    port = free_tcp_port()
     recording = tmp_path / "live.jsonl"
     with reaped(guidance("record", str(recording), "--connect", endpoint(port))) as recorder:
         with reaped(start_publisher("--listen", endpoint(port), "--vehicle", "doomed")) as pub:
@@ -70,7 +70,7 @@ def test_publishing_never_blocks_on_a_stalled_subscriber() -> None:
     # queue fill up. With CongestionControl.BLOCK the third 100 kB put then waits 5 s (and
     # zenoh drops the link); the publisher uses DROP, so every put returns at once and the
     # surplus is lost instead.
-    port = free_port()
+    port = free_tcp_port()
     config = TelemetryConfig(listen=(endpoint(port),))
     small_buffer = endpoint(port) + "#so_rcvbuf=65536"
     watcher = guidance("watch", "--connect", small_buffer, "--interval", "60")
@@ -93,7 +93,7 @@ def test_publishing_never_blocks_on_a_stalled_subscriber() -> None:
 
 
 def test_watch_shows_several_vehicles_and_exits_cleanly_on_ctrl_c() -> None:
-    ports = [free_port(), free_port()]
+    ports = [free_tcp_port(), free_tcp_port()]
     publishers = [
         start_publisher("--listen", endpoint(port), "--vehicle", name, "--speedup", "1")
         for port, name in zip(ports, ("alpha", "bravo"), strict=True)
@@ -130,7 +130,7 @@ def _is_number(text: str) -> bool:
 
 
 def test_a_recording_plots_and_its_track_matches_the_publishers_own_log(tmp_path: Path) -> None:
-    port = free_port()
+    port = free_tcp_port()
     recording, image, truth = (
         tmp_path / "flight.jsonl",
         tmp_path / "flight.png",
@@ -165,7 +165,7 @@ def test_a_recording_plots_and_its_track_matches_the_publishers_own_log(tmp_path
 def test_record_refuses_to_replace_a_file_and_keeps_it(tmp_path: Path) -> None:
     existing = tmp_path / "keep.jsonl"
     existing.write_text("precious\n")
-    recorder = guidance("record", str(existing), "--connect", endpoint(free_port()))
+    recorder = guidance("record", str(existing), "--connect", endpoint(free_tcp_port()))
     err = finish(recorder)
     assert recorder.returncode == 2
     assert "file exists (use --force to replace it)" in err

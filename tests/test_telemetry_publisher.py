@@ -14,7 +14,8 @@ from collections.abc import AsyncIterator, Callable
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from telemetry_support import endpoint, free_port, session
+from ports import free_tcp_port
+from telemetry_support import endpoint, session
 
 from guidance import telemetry_schema
 from guidance.configfile import ConfigError, Section
@@ -59,7 +60,7 @@ def config(port: int, **changes: object) -> TelemetryConfig:
 
 @pytest.fixture
 async def port_and_subscription() -> AsyncIterator[tuple[int, TelemetrySubscription]]:
-    port = free_port()
+    port = free_tcp_port()
     subscription = TelemetrySubscription.open(mode="peer", connect=(endpoint(port),))
     try:
         yield port, subscription
@@ -155,7 +156,7 @@ async def test_state_samples_are_limited_to_the_configured_rate_of_the_callers_c
 
 
 async def test_a_subscriber_that_connects_later_gets_the_latest_mission_and_state() -> None:
-    port = free_port()
+    port = free_tcp_port()
     with Telemetry.open(config(port), LOG) as telemetry:
         telemetry.mission(MISSION)
         telemetry.mission({**MISSION, "source_count": 5})
@@ -184,7 +185,7 @@ async def test_the_liveliness_token_appears_and_vanishes_with_the_publisher(
 def test_a_payload_off_the_schema_is_dropped_counted_and_logged_once(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
-    with Telemetry.open(config(free_port()), LOG) as telemetry:
+    with Telemetry.open(config(free_tcp_port()), LOG) as telemetry:
         with caplog.at_level(logging.WARNING, logger=LOG.name):
             telemetry.state({**STATE, "x_m": math.nan}, now_s=0.0)
             telemetry.state({**STATE, "speed_knots": 1.0}, now_s=1.0)
@@ -218,7 +219,7 @@ def _listening_socket() -> socket.socket:
         ),
         (lambda busy: config(0, listen=("carrier-pigeon/127.0.0.1:7447",)), "carrier-pigeon"),
         (
-            lambda busy: config(0, mode="client", listen=(), connect=(endpoint(free_port()),)),
+            lambda busy: config(0, mode="client", listen=(), connect=(endpoint(free_tcp_port()),)),
             "Unable to connect",
         ),
     ],
@@ -248,7 +249,7 @@ def test_a_disabled_publisher_does_nothing_and_reports_no_error(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
     with caplog.at_level(logging.DEBUG, logger=LOG.name):
-        telemetry = Telemetry.open(config(free_port(), enabled=False), LOG)
+        telemetry = Telemetry.open(config(free_tcp_port(), enabled=False), LOG)
         telemetry.state(STATE, now_s=0.0)
         telemetry.close()
     assert not telemetry.active

@@ -7,16 +7,8 @@ import logging
 import signal
 from pathlib import Path
 
-from telemetry_support import (
-    endpoint,
-    finish,
-    free_port,
-    guidance,
-    reaped,
-    session,
-    start_publisher,
-    wait_for,
-)
+from ports import free_tcp_port
+from telemetry_support import endpoint, finish, guidance, reaped, session, start_publisher, wait_for
 
 from guidance import telemetry_schema
 from guidance.recording import read_recording
@@ -54,7 +46,7 @@ async def next_kind(subscription: TelemetrySubscription, kind: str) -> Telemetry
 
 
 async def test_two_client_sessions_talk_through_a_router_session() -> None:
-    port = free_port()
+    port = free_tcp_port()
     vehicle = TelemetryConfig(mode="client", listen=(), connect=(endpoint(port),), vehicle="sub3")
     with session("router", listen=(endpoint(port),)) as router:
         telemetry = Telemetry.open(vehicle, LOG)
@@ -85,10 +77,12 @@ async def test_two_client_sessions_talk_through_a_router_session() -> None:
 def test_a_vehicle_that_starts_before_the_shore_router_reaches_it_once_it_is_up(
     tmp_path: Path,
 ) -> None:
-    router_port = free_port()
+    router_port = free_tcp_port()
     recording = tmp_path / "shore.jsonl"
     # The vehicle stays a peer (peer mode retries an absent router), connecting out.
-    vehicle = start_publisher("--listen", endpoint(free_port()), "--connect", endpoint(router_port))
+    vehicle = start_publisher(
+        "--listen", endpoint(free_tcp_port()), "--connect", endpoint(router_port)
+    )
     with reaped(vehicle):
         router = guidance("router", "--listen", endpoint(router_port))
         with reaped(router):

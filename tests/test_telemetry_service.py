@@ -14,7 +14,8 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from telemetry_support import endpoint, finish, free_port, guidance, reaped, wait_for
+from ports import free_tcp_port
+from telemetry_support import endpoint, finish, guidance, reaped, wait_for
 
 from guidance.paths import DEFAULT_CONFIG
 from guidance.recording import Recording, read_recording
@@ -87,7 +88,7 @@ def test_a_sitl_flight_is_recorded_valid_and_plots_to_the_stubs_own_track(
 ) -> None:
     # The recorder listens and the service connects to it as it starts, so the recording
     # holds everything from the first event on (a late subscriber gets only the latest).
-    port = free_port()
+    port = free_tcp_port()
     config = service_config(tmp_path, listen=[], connect=[endpoint(port)])
     recording, image = tmp_path / "flight.jsonl", tmp_path / "flight.png"
     with reaped(guidance("record", str(recording), "--listen", endpoint(port))) as recorder:
@@ -129,11 +130,11 @@ def test_a_sitl_flight_is_recorded_valid_and_plots_to_the_stubs_own_track(
 
 
 def test_the_liveliness_token_vanishes_when_the_service_process_is_killed(tmp_path: Path) -> None:
-    port = free_port()
+    port = free_tcp_port()
     config = service_config(tmp_path, listen=[endpoint(port)], vehicle="doomed")
     recording = tmp_path / "live.jsonl"
     with reaped(guidance("record", str(recording), "--connect", endpoint(port))) as recorder:
-        link = f"udpin:127.0.0.1:{free_port()}"  # no autopilot: the service waits for one
+        link = f"udpin:127.0.0.1:{free_tcp_port()}"  # no autopilot: the service waits for one
         with reaped(guidance("run", "--config", str(config), "--link", link)) as service:
             started = '"message":"service started, waiting_for_autopilot"'
             wait_for(lambda: started in _text(recording), what="the service's first event")
