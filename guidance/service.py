@@ -853,8 +853,10 @@ class GuidanceService:
             self.telemetry.event(kind, message, **fields)
 
     def _publish_state(self, sample: PoseSample | None) -> None:
-        if self.telemetry is None:
-            return
+        if self.telemetry is not None:
+            self.telemetry.state_from(lambda: self._state_payload(sample), self.clock())
+
+    def _state_payload(self, sample: PoseSample | None) -> dict[str, object]:
         payload: dict[str, object] = {
             "t_s": sample.t_s if sample else None,
             "state": str(self.state),
@@ -871,7 +873,7 @@ class GuidanceService:
             payload["cross_track_m"] = self.controller.path.cross_track_m(
                 sample.pose.x_m, sample.pose.y_m
             )
-        self.telemetry.state(payload, self.clock())
+        return payload
 
     def _publish_mission(self, mission: Mission) -> None:
         if self.telemetry is None or self.origin is None:

@@ -25,6 +25,7 @@ import json
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Self
 
@@ -215,8 +216,13 @@ class Telemetry:
 
     def state(self, payload: dict[str, object], now_s: float) -> None:
         """Publish a state sample, at most `state_rate_hz` per second of `now_s`."""
+        self.state_from(lambda: payload, now_s)
+
+    def state_from(self, build: Callable[[], dict[str, object]], now_s: float) -> None:
+        """As `state`, but the payload is built only when a sample is due: the control loop
+        calls this on every pose and most calls publish nothing."""
         if self._session is not None and self._state_limiter.due(now_s):
-            self._publish("state", payload)
+            self._publish("state", build())
 
     def setpoint(self, payload: dict[str, object]) -> None:
         """Publish a command sent to the autopilot (every one)."""
