@@ -21,6 +21,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from guidance.ardusub import TYPE_MASK_HOLD
 from guidance.config import ServiceConfig, load_config
 from guidance.engagement import State
 from guidance.flight_summary import FlightSummary, SetpointRecord, TrackPoint, summarise
@@ -169,9 +170,8 @@ async def run_demo(options: DemoOptions) -> DemoResult:
             await service_task
     track = read_track(track_log)
     setpoints = read_setpoints(setpoint_log)
-    done_t = next(
-        (s.t_s for s in setpoints if s.type_mask == 1472), track[-1].t_s if track else None
-    )
+    holds = [s.t_s for s in setpoints if s.type_mask == TYPE_MASK_HOLD]
+    done_t = holds[0] if holds else (track[-1].t_s if track else None)
     summary = summarise(track, setpoints, scenario.waypoints_m, end_t_s=done_t)
     figure = plot_flight(
         track, setpoints, scenario, options.out_dir / f"demo-{scenario.name}.png", config
@@ -203,7 +203,7 @@ def plot_flight(
         f"{scenario.name}: {config.controller.name} controller, U = "
         f"{config.controller.speed_m_s:.2f} m/s, over MAVLink"
     )
-    flown = [s for s in setpoints if s.type_mask != 1472]
+    flown = [s for s in setpoints if s.type_mask != TYPE_MASK_HOLD]
     t0 = flown[0].t_s if flown else 0.0
     surge = figure.add_subplot(grid[0, 1])
     surge.plot([s.t_s - t0 for s in setpoints], [s.surge_m_s for s in setpoints], "C1")

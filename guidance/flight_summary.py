@@ -12,6 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from guidance.ardusub import TYPE_MASK_HOLD
 from guidance.path import ReferencePath
 
 SETTLE_S = 2.0
@@ -64,7 +65,7 @@ def summarise(
 ) -> FlightSummary:
     """Figures of the flight from the first velocity setpoint to `end_t_s` (or the end of
     the track); the final error is that of the track's last sample."""
-    flown = [s for s in setpoints if s.type_mask != 1472]
+    flown = [s for s in setpoints if s.type_mask != TYPE_MASK_HOLD]
     if not flown or not track:
         raise ValueError("no velocity setpoints or no track: nothing was flown")
     start_t_s = flown[0].t_s

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from guidance.ardusub import TYPE_MASK_HOLD, TYPE_MASK_SURGE_YAW_RATE
 from guidance.controllers import Controller
 from guidance.kinematics import propagate
 from guidance.path import ReferencePath
@@ -38,7 +39,6 @@ SETTLE_S = 8.0
 """How long a run continues after the reference has stopped at the last waypoint."""
 
 FRAME_LOCAL_NED, FRAME_BODY_NED = 1, 8
-TYPE_MASK_SURGE_YAW_RATE, TYPE_MASK_HOLD = 1479, 1472  # as guidance.ardusub sends them
 
 
 @dataclass(frozen=True)
