@@ -65,7 +65,7 @@ class MissionConfig:
     done_tolerance_m: float = 0.05
     done_timeout_s: float = 30.0
     end_action: str = "hold"
-    poll_interval_s: float = 0.0
+    poll_interval_s: float = 2.0
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,11 @@
 """Depth following: a bounded, smooth vertical speed toward the depth of the mission.
 
-The paper works in the horizontal plane and the service holds whatever depth the autopilot
-has (vz = 0 in its setpoints). With depth following on, the depth target moves along each
-leg from the depth of its first waypoint to that of its last, in step with the reference
-point of the horizontal controller (`DepthProfile`), and `VerticalSpeedLaw` turns the depth
-error into the setpoint's vz (positive down, NED):
+The paper works in the horizontal plane; the mission's depths are the pilot's intent, so by
+default the service follows them (`[depth] follow = true`; with it off, vz = 0 and the
+autopilot holds whatever depth it has). With depth following on, the depth target moves
+along each leg from the depth of its first waypoint to that of its last, in step with the
+reference point of the horizontal controller (`DepthProfile`), and `VerticalSpeedLaw` turns
+the depth error into the setpoint's vz (positive down, NED):
 
     vz* = sign(e) min(k |e|, sqrt(2 a |e|), v_max),   e = target - depth
     vz  = vz_prev + clamp(vz* - vz_prev, -a dt, a dt)
@@ -27,7 +28,7 @@ from guidance.configfile import Section
 class DepthSettings:
     """The `[depth]` table of the service configuration."""
 
-    follow: bool = False  # False: vz = 0, the autopilot holds its depth (the paper's plane)
+    follow: bool = True  # the mission's depths; False: vz = 0, the autopilot holds its depth
     max_speed_m_s: float = 0.25  # v_max
     max_accel_m_s2: float = 0.2  # a
     gain_1_s: float = 0.5  # k

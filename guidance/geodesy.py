@@ -1,10 +1,18 @@
-"""Global <-> local NED through an exact local tangent plane on the WGS-84 ellipsoid.
+"""Positions (`GeoPoint`, `NedPoint`) and an exact local tangent plane on the WGS-84 ellipsoid.
 
 A point is converted to Earth-centred Earth-fixed (ECEF) coordinates and then rotated
 into the north-east-down frame at the origin; the inverse uses Bowring's iteration for the
 latitude (converged to better than a micrometre within three rounds at sea level). Over the
-few kilometres of a mission this is exact to rounding, unlike a flat-Earth approximation
-whose error grows with the square of the distance. Pure functions, no I/O.
+few kilometres of a mission this is the true geometry to rounding, unlike a flat-Earth
+approximation whose error grows with the square of the distance.
+
+This plane is not the frame of an ArduPilot autopilot: ArduPilot's EKF, and so its
+LOCAL_POSITION_NED and the positions it flies missions to, use a flat scaling of latitude
+and longitude on a sphere (`guidance.ardupilot_location`), which differs from this plane by
+up to 0.7 % of the distance depending on latitude and direction (0.15 % north-east at
+latitude 47.6 degrees). The service converts missions with ArduPilot's scaling so that
+waypoints land where the autopilot puts them; this plane serves the SITL stub and the tests
+that measure true distances. Pure functions, no I/O.
 """
 
 from __future__ import annotations

@@ -24,9 +24,12 @@ Every other frame is rejected with its name: ENU and the frames that move with t
 (LOCAL_OFFSET_NED, BODY_*) have no fixed meaning for a stored mission, and MISSION carries
 no position. A z above home (depth < 0) is held at the surface (depth 0) and noted.
 
-Global positions are converted with `guidance.geodesy.geo_to_ned` (exact tangent plane at
-the origin), taken at the origin's altitude so that the altitude never leaks into north and
-east. Pure functions and values; no I/O, no clock.
+Global positions are converted with `guidance.ardupilot_location`, ArduPilot's own flat
+scaling of latitude and longitude about the EKF origin: the frame of LOCAL_POSITION_NED, so
+a waypoint is flown where the autopilot puts it (an exact WGS-84 tangent plane differs from
+that frame by up to 0.7 % of the distance). The builders use its inverse, so that a mission
+built from local metres and uploaded lands on them to the wire's 1e-7 degree. Pure
+functions and values; no I/O, no clock.
 """
 
 from __future__ import annotations
@@ -35,7 +38,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from guidance.geodesy import GeoPoint, NedPoint, geo_to_ned, ned_to_geo
+from guidance.ardupilot_location import ardupilot_geo_to_ned, ardupilot_ned_to_geo
+from guidance.geodesy import GeoPoint, NedPoint
 from guidance.link import MavMessage, mavlink_dialect
 
 MAV_CMD_NAV_WAYPOINT = 16
@@ -222,7 +226,7 @@ def _waypoint(item: MissionItem, origin: GeoPoint, home_alt_m: float) -> tuple[_
         raise MissionError(f"seq {item.seq}: altitude z = {item.z} is not finite")
     if item.frame in _FRAMES_GLOBAL:
         lat_deg, lon_deg = _global_degrees(item)
-        ned = geo_to_ned(GeoPoint(lat_deg, lon_deg, origin.alt_m), origin)
+        ned = ardupilot_geo_to_ned(GeoPoint(lat_deg, lon_deg, origin.alt_m), origin)
         north_m, east_m = ned.north_m, ned.east_m
         if item.frame in _FRAMES_ABSOLUTE:
             depth_m = home_alt_m - item.z
@@ -232,7 +236,7 @@ def _waypoint(item: MissionItem, origin: GeoPoint, home_alt_m: float) -> tuple[_
             depth_m = math.nan
     elif item.frame == FRAME_LOCAL_NED:
         north_m, east_m, depth_m = item.x / LOCAL_E4, item.y / LOCAL_E4, item.z
-        geo = ned_to_geo(NedPoint(north_m, east_m, 0.0), origin)
+        geo = ardupilot_ned_to_geo(NedPoint(north_m, east_m, 0.0), origin)
         lat_deg, lon_deg = geo.lat_deg, geo.lon_deg
     else:
         raise MissionError(
@@ -441,13 +445,15 @@ def mission_items_from_local(
     approach_speed_m_s: float | None = None,
 ) -> list[MissionItem]:
     """Items for an upload from local (north, east) metres of `origin` (see the global
-    builder); `depths_m` per waypoint (default 0), `home` defaults to the origin."""
+    builder); `depths_m` per waypoint (default 0), `home` defaults to the origin. Each
+    point goes to the 1e-7 degree position that ArduPilot converts nearest to it
+    (`ardupilot_ned_to_geo`)."""
     if depths_m is not None and len(depths_m) != len(waypoints_m):
         raise ValueError(f"{len(depths_m)} depths for {len(waypoints_m)} waypoints")
     depths = depths_m if depths_m is not None else [0.0] * len(waypoints_m)
     points = []
     for (north_m, east_m), depth_m in zip(waypoints_m, depths, strict=True):
-        geo = ned_to_geo(NedPoint(north_m, east_m, 0.0), origin)
+        geo = ardupilot_ned_to_geo(NedPoint(north_m, east_m, 0.0), origin)
         points.append(GeoPoint(geo.lat_deg, geo.lon_deg, -depth_m))
     return mission_items_from_global(
         points,

@@ -20,15 +20,17 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from enum import StrEnum
 from typing import ClassVar
 
 from guidance import ardusub
+from guidance.ardupilot_location import ardupilot_ned_to_geo
 from guidance.config import ServiceConfig
 from guidance.controllers import Controller, make_controller
 from guidance.debughang import HangSwitch
 from guidance.depth import DepthProfile, VerticalSpeedLaw
 from guidance.engagement import ENGAGED_STATES, Inputs, State, next_state
-from guidance.geodesy import GeoPoint, NedPoint, ned_to_geo
+from guidance.geodesy import GeoPoint, NedPoint
 from guidance.link import Link, LinkClosedError, MavMessage, open_link
 from guidance.mission import Mission, MissionError, MissionItem, MissionWatcher, mission_from_items
 from guidance.mission_protocol import MissionClient
@@ -45,12 +47,14 @@ _SUPERVISE_PERIOD_S = 0.1
 _STREAM_STALE_S = 2.0
 _REQUEST_RETRY_S = 1.0
 _RETRY_S = 2.0
+_POLL_DUTY_FACTOR = 20.0
+"""Mission polls are spaced at least this many download durations apart."""
 # A reader that has been handling one message this long is stuck (the watchdog stops).
 _STUCK_S = 1.0
 # Re-send a little before the period is up, so timer latency never stretches a gap past it.
 _RESEND_FRACTION = 0.9
 _MIN_PREPEND_M = 0.01
-# Noise on the link (garbage, foreign systems, unsigned frames) is logged at most this often.
+# Noise on the link (garbage, unknown ids, unsigned frames) is logged at most this often.
 _NOISE_REPORT_S = 5.0
 
 
@@ -61,7 +65,10 @@ class Counters:
     setpoints_sent: int = 0
     poses_used: int = 0
     poses_rejected: int = 0
+    # Messages from another autopilot, or from another system that sent no HEARTBEAT yet.
     foreign_messages: int = 0
+    # Messages from ground stations and the vehicle's other components: normal traffic.
+    peer_messages: int = 0
     mission_downloads: int = 0
     missions_rejected: int = 0
     reconnects: int = 0
@@ -72,15 +79,52 @@ class Counters:
     unsigned_rejected: int = 0
     bad_signatures: int = 0
 
-    def noise(self) -> int:
-        """Everything received that was not acted on."""
+    def link_noise(self) -> int:
+        """Frames the link dropped: malformed, of unknown ids, unsigned or badly signed."""
         return (
-            self.foreign_messages
-            + self.bad_frames
-            + self.unknown_messages
-            + self.unsigned_rejected
-            + self.bad_signatures
+            self.bad_frames + self.unknown_messages + self.unsigned_rejected + self.bad_signatures
         )
+
+
+class SenderKind(StrEnum):
+    """What a sender other than the autopilot flown is, as far as the service can tell."""
+
+    PEER = "peer"
+    """A ground station, or another component of the vehicle (camera, gimbal, companion)."""
+    OTHER_AUTOPILOT = "other_autopilot"
+    """The flight controller of another system: another vehicle on the same link."""
+    UNIDENTIFIED = "unidentified"
+    """Another system that has sent no HEARTBEAT yet."""
+
+
+class OtherSenders:
+    """Tells apart who else talks on the link besides the autopilot flown (pure, no I/O).
+
+    A real ArduSub routes its ground station's HEARTBEAT (system 255, MAV_TYPE_GCS) to the
+    companion, and the vehicle's other components (same system id, other component ids)
+    send their own: that is normal traffic. A HEARTBEAT from a flight controller of another
+    system id is another vehicle. Messages from the other senders are never acted on.
+    """
+
+    def __init__(self, autopilot: tuple[int, int]) -> None:
+        self._system = autopilot[0]
+        self._kinds: dict[tuple[int, int], SenderKind] = {}
+        self._seen: set[tuple[tuple[int, int], SenderKind]] = set()
+
+    def classify(self, msg: MavMessage, source: tuple[int, int]) -> tuple[SenderKind, bool]:
+        """The kind of `source`, sender of `msg`, and True the first time it is that kind."""
+        if source[0] == self._system:
+            kind = SenderKind.PEER
+        elif msg.get_type() == "HEARTBEAT":
+            autopilot = ardusub.is_autopilot_heartbeat(msg)
+            kind = SenderKind.OTHER_AUTOPILOT if autopilot else SenderKind.PEER
+            self._kinds[source] = kind
+        else:
+            kind = self._kinds.get(source, SenderKind.UNIDENTIFIED)
+        first = (source, kind) not in self._seen
+        if first:
+            self._seen.add((source, kind))
+        return kind, first
 
 
 @dataclass
@@ -174,7 +218,8 @@ class GuidanceService:
         self._tasks: list[asyncio.Task[None]] = []
         self._reader_busy_since: float | None = None
         self._noise_seen = (0, 0, 0, 0)  # the current link's noise counts already added
-        self._noise_reported = (0, -math.inf)  # Counters.noise() and when, at the last report
+        self._noise_reported = (0, -math.inf)  # Counters.link_noise() and when, last reported
+        self._others: OtherSenders | None = None
 
     # ------------------------------------------------------------------ life cycle
 
@@ -308,7 +353,7 @@ class GuidanceService:
                 self._try_lock(msg, source)
             return
         if source != self.target:
-            self.counters.foreign_messages += 1
+            self._on_other_sender(msg, source)
             return
         handler = self._handlers.get(kind)
         if handler is not None:
@@ -329,11 +374,39 @@ class GuidanceService:
             self.link.mav.srcSystem = self._source_ids()[0]
         self._mission_client = self._new_mission_client()
         self._watcher = MissionWatcher(*source)
+        self._others = OtherSenders(source)
         log.info("autopilot found: system %d component %d (type %d)", *source, msg.type)
         self._event("autopilot", "autopilot found", system=source[0], component=source[1])
         self._on_heartbeat(msg)
         self._request_streams()
         self._mission_trigger.set()
+
+    def _on_other_sender(self, msg: MavMessage, source: tuple[int, int]) -> None:
+        """Count a message not from the autopilot flown; warn once per other autopilot."""
+        assert self._others is not None
+        kind, first = self._others.classify(msg, source)
+        if kind is SenderKind.PEER:
+            self.counters.peer_messages += 1
+        else:
+            self.counters.foreign_messages += 1
+        if not first:
+            return
+        if kind is SenderKind.OTHER_AUTOPILOT:
+            log.warning(
+                "another autopilot on the link: system %d component %d (type %d), ignored",
+                *source,
+                msg.type,
+            )
+            self._event(
+                "other_autopilot",
+                "another autopilot on the link, ignored",
+                system=source[0],
+                component=source[1],
+            )
+        elif kind is SenderKind.PEER:
+            log.debug("ground station or vehicle component: system %d component %d", *source)
+        else:
+            log.debug("system %d component %d (no HEARTBEAT yet): ignored", *source)
 
     def _request_streams(self) -> None:
         assert self.target is not None
@@ -727,12 +800,13 @@ class GuidanceService:
         self._noise_seen = now_seen
 
     def _report_noise(self, now: float) -> None:
-        """Say (log and event) that noise was ignored, at most every `_NOISE_REPORT_S`."""
+        """Say (log and event) that the link dropped frames, at most every `_NOISE_REPORT_S`.
+        Messages from other senders are counted but not reported here (`_on_other_sender`)."""
         self._count_link_noise()
         total, last_s = self._noise_reported
-        if self.counters.noise() == total or now - last_s < _NOISE_REPORT_S:
+        if self.counters.link_noise() == total or now - last_s < _NOISE_REPORT_S:
             return
-        self._noise_reported = (self.counters.noise(), now)
+        self._noise_reported = (self.counters.link_noise(), now)
         c = self.counters
         log.warning(
             "ignored so far: %d from other systems, %d bad frames, %d unknown messages, "
@@ -772,7 +846,10 @@ class GuidanceService:
     # ------------------------------------------------------------------ mission
 
     async def _mission_task(self) -> None:
-        poll_s = self.config.mission.poll_interval_s or None
+        """Download the mission when triggered, and every `poll_interval_s` (but at most
+        5 % of the time: never sooner than 20 downloads' durations after the last one)."""
+        configured_s = self.config.mission.poll_interval_s
+        poll_s = configured_s or None
         while True:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._mission_trigger.wait(), poll_s)
@@ -781,8 +858,11 @@ class GuidanceService:
             if client is None:
                 continue
             self.counters.mission_downloads += 1
+            started_s = time.monotonic()
             try:
                 items = await client.download()
+                if configured_s:
+                    poll_s = max(configured_s, _POLL_DUTY_FACTOR * (time.monotonic() - started_s))
             except MissionError as exc:
                 if self._watcher is not None:
                     self._watcher.note_download_failed()
@@ -888,7 +968,9 @@ class GuidanceService:
                 "waypoints_ned_m": [list(p) for p in ned],
                 "waypoints_global": [
                     [g.lat_deg, g.lon_deg, g.alt_m]
-                    for g in (ned_to_geo(NedPoint(n, e, d or 0.0), origin) for n, e, d in ned)
+                    for g in (
+                        ardupilot_ned_to_geo(NedPoint(n, e, d or 0.0), origin) for n, e, d in ned
+                    )
                 ],
                 "leg_speeds_m_s": list(mission.leg_speeds(self.config.controller.speed_m_s)),
                 "skipped_items": list(mission.skipped),

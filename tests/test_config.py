@@ -29,6 +29,8 @@ def test_shipped_file_equals_embedded_defaults() -> None:
     assert shipped.loop == defaults.loop
     assert shipped.mission == defaults.mission
     assert shipped.telemetry == defaults.telemetry
+    assert shipped.depth == defaults.depth
+    assert shipped.depth.follow and defaults.depth.follow  # the mission's depths, by default
     assert shipped.autopilot.link == "udpout:127.0.0.1:14551"
 
 

@@ -11,7 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from guidance.geodesy import GeoPoint, NedPoint, geo_to_ned, ned_to_geo
+from guidance.ardupilot_location import ardupilot_geo_to_ned, ardupilot_ned_to_geo
+from guidance.geodesy import GeoPoint, NedPoint, geo_to_ned
 from guidance.link import mavlink_dialect
 from guidance.mission import (
     FRAME_GLOBAL,
@@ -61,7 +62,7 @@ def command(cmd: int, param1: float = 0.0, param2: float = 0.0) -> MissionItem:
 
 
 def global_waypoint(frame: int, north_m: float, east_m: float, z: float) -> MissionItem:
-    geo = ned_to_geo(NedPoint(north_m, east_m), ORIGIN)
+    geo = ardupilot_ned_to_geo(NedPoint(north_m, east_m), ORIGIN)
     return waypoint(frame, round(geo.lat_deg * 1e7), round(geo.lon_deg * 1e7), z)
 
 
@@ -93,15 +94,20 @@ def test_polyline_round_trips_through_global_items_to_local_metres() -> None:
         assert point.alt_m == item.z
 
 
-def test_far_waypoint_uses_the_exact_tangent_plane_not_a_flat_earth() -> None:
-    geo = ned_to_geo(NedPoint(3000.0, -4000.0), ORIGIN)
-    item = waypoint(
-        FRAME_GLOBAL_RELATIVE_ALT, round(geo.lat_deg * 1e7), round(geo.lon_deg * 1e7), 0
-    )
+def test_far_waypoint_lands_where_ardupilot_puts_it_not_on_the_wgs84_plane() -> None:
+    # ArduPilot's get_distance_NE, written out: 1e-7 degree steps x 0.011131884502145034 m,
+    # the longitude scaled by the cosine of the mean latitude.
+    item = global_waypoint(FRAME_GLOBAL_RELATIVE_ALT, 3000.0, -4000.0, 0.0)
+    lat0_e7, lon0_e7 = round(ORIGIN.lat_deg * 1e7), round(ORIGIN.lon_deg * 1e7)
+    mean_lat_rad = math.radians(int((lat0_e7 + item.x) / 2) / 1e7)
+    north_m = (item.x - lat0_e7) * 0.011131884502145034
+    east_m = (item.y - lon0_e7) * 0.011131884502145034 * math.cos(mean_lat_rad)
     mission = fly([HOME, dataclasses.replace(item, seq=1)], max_range_m=6000.0)
+    assert mission.waypoints_m[0] == pytest.approx((north_m, east_m), abs=1e-9)
     assert_near(mission.waypoints_m, [(3000.0, -4000.0)])
-    flat_north_m = (geo.lat_deg - ORIGIN.lat_deg) * math.pi / 180.0 * 6378137.0
-    assert abs(flat_north_m - 3000.0) > 1.0  # what a flat-Earth conversion would get wrong
+    exact = geo_to_ned(GeoPoint(item.x / 1e7, item.y / 1e7, ORIGIN.alt_m), ORIGIN)
+    # The WGS-84 tangent plane puts the same item 12 m away (0.24 % of 5 km).
+    assert math.hypot(exact.north_m - 3000.0, exact.east_m + 4000.0) > 5.0
 
 
 @pytest.mark.parametrize(
@@ -344,7 +350,7 @@ def test_any_local_polyline_survives_the_round_trip(points: list[tuple[float, fl
     assert_near(mission.waypoints_m, points)
     assert mission.merged_duplicates == 0
     for (north, east), point in zip(mission.waypoints_m, mission.waypoints_global, strict=True):
-        ned = geo_to_ned(GeoPoint(point.lat_deg, point.lon_deg, ORIGIN.alt_m), ORIGIN)
+        ned = ardupilot_geo_to_ned(GeoPoint(point.lat_deg, point.lon_deg, ORIGIN.alt_m), ORIGIN)
         assert (ned.north_m, ned.east_m) == pytest.approx((north, east), abs=1e-6)
 
 

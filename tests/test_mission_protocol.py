@@ -26,7 +26,8 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.plugins.mission_raw import MissionItem as MavsdkItem
 from sitl_helpers import client_url, stub_config
 
-from guidance.geodesy import GeoPoint
+from guidance.ardupilot_location import ardupilot_geo_to_ned
+from guidance.geodesy import GeoPoint, NedPoint, ned_to_geo
 from guidance.link import Link, LinkClosedError, mavlink_dialect, memory_link_pair, open_link
 from guidance.mission import (
     MissionError,
@@ -605,7 +606,15 @@ async def test_the_stubs_preloaded_polyline_downloads_and_converts() -> None:
         finally:
             link.close()
     mission = mission_from_items(items, scenario.origin, max_range_m=100.0, min_waypoints=2)
-    assert_near(mission.waypoints_m, list(scenario.waypoints_m))
+    # The stub places its preloaded waypoints in the exact WGS-84 plane (`sitl.mission.
+    # waypoint_items`); the service reads them in ArduPilot's frame, where the same items
+    # lie 0.3 % of their distance away at this latitude (2 cm at 7 m).
+    origin = scenario.origin
+    wanted = [
+        ardupilot_geo_to_ned(ned_to_geo(NedPoint(north, east), origin), origin)
+        for north, east in scenario.waypoints_m
+    ]
+    assert_near(mission.waypoints_m, [(p.north_m, p.east_m) for p in wanted])
     assert mission.item_count == 5 and mission.skipped == ()
 
 

@@ -1,0 +1,83 @@
+"""The real-autopilot tier: one ArduSub SITL for the whole suite (`make test-ardusub`).
+
+The SITL named by `ARDUSUB_SITL` boots at `BOOT_SPEEDUP` (the EKF needs ~40 s of simulated
+time before it reports a local position) and then runs at speedup 1 (`SIM_SPEEDUP`) for
+every flight, so what is measured is measured in real time. Figures of each test are
+printed (run with `-s`) and appended to `out/ardusub/figures.jsonl`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from harness import REPO, Service, Telemetry
+
+from guidance.ardusub_pilot import MODE_POSHOLD, Pilot
+from guidance.ardusub_sitl import ArduSubSitl, sitl_from_environment
+
+INSTANCE = int(os.environ.get("ARDUSUB_INSTANCE", "5"))
+BOOT_SPEEDUP = 10.0
+FIGURES = REPO / "out" / "ardusub" / "figures.jsonl"
+
+
+@pytest.fixture(scope="session")
+def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ArduSubSitl]:
+    path = sitl_from_environment()
+    workdir = tmp_path_factory.mktemp("ardusub")
+    with ArduSubSitl(path, INSTANCE, speedup=BOOT_SPEEDUP, workdir=workdir) as running:
+        yield running
+
+
+@pytest.fixture(scope="session")
+def pilot(sitl: ArduSubSitl) -> Iterator[Pilot]:
+    """The pilot's ground station on SERIAL2, once the vehicle has a local position; the
+    SITL then runs in real time."""
+    started = time.monotonic()
+    with Pilot(f"tcp:127.0.0.1:{sitl.ports.serial2}") as ground_station:
+        ground_station.wait_ready(timeout_s=120.0)
+        ground_station.set_param("SIM_SPEEDUP", 1.0)
+        print(f"\nArduSub SITL ready in {time.monotonic() - started:.1f} s (boot at {BOOT_SPEEDUP:g}x)")
+        yield ground_station
+
+
+@pytest.fixture()
+def service_factory(
+    sitl: ArduSubSitl, pilot: Pilot, tmp_path: Path
+) -> Iterator[type[object]]:
+    """`start(overrides)` runs the service on SERIAL1 with the shipped configuration plus
+    `overrides`, and a telemetry subscriber; both are stopped after the test, and the
+    vehicle is handed back to POSHOLD."""
+    started: list[tuple[Service, Telemetry]] = []
+
+    class Started:
+        @staticmethod
+        def start(overrides: str = "", name: str = "service") -> tuple[Service, Telemetry]:
+            service = Service(tmp_path, f"tcp:127.0.0.1:{sitl.ports.serial1}", overrides, name)
+            try:
+                telemetry = Telemetry(service.endpoint, "uuv", "sub1")
+            except BaseException:
+                service.stop()
+                raise
+            started.append((service, telemetry))
+            return service, telemetry
+
+    yield Started
+    for service, telemetry in started:
+        telemetry.close()
+        service.stop()
+    if pilot.mode != MODE_POSHOLD:
+        pilot.set_mode(MODE_POSHOLD)
+    pilot.forget_track()
+
+
+def record_figures(test: str, figures: dict[str, object]) -> None:
+    """Print a test's figures and keep them for the README's table."""
+    FIGURES.parent.mkdir(parents=True, exist_ok=True)
+    with FIGURES.open("a") as file:
+        file.write(json.dumps({"test": test, **figures}) + "\n")
+    print(f"\n{test}: " + ", ".join(f"{k} {v}" for k, v in figures.items()))
