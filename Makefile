@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench reproduce reliability clean
+.PHONY: demo test test-ardusub bench reproduce reliability clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,18 @@ test: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 	$(BIN)/pytest
+
+# The real-autopilot tier: a real ArduSub SITL named by ARDUSUB_SITL (a launcher or the
+# binary), else ../shared/ardusub/run-ardusub when it is there.
+ARDUSUB_SITL ?= $(wildcard ../shared/ardusub/run-ardusub)
+test-ardusub: $(STAMP)
+	@if [ -z "$(ARDUSUB_SITL)" ]; then \
+	  echo "make test-ardusub needs an ArduSub SITL: build ArduPilot's (git clone" \
+	       "https://github.com/ArduPilot/ardupilot; ./waf configure --board sitl; ./waf sub)" \
+	       "and run: make test-ardusub ARDUSUB_SITL=path/to/build/sitl/bin/ardusub" \
+	       "ARDUSUB_DEFAULTS=path/to/Tools/autotest/default_params/sub.parm"; exit 2; fi
+	rm -f out/ardusub/figures.jsonl
+	ARDUSUB_SITL="$(abspath $(ARDUSUB_SITL))" $(BIN)/pytest tests/ardusub -s
 
 reliability: $(STAMP)
 	$(BIN)/pytest tests/test_reliability_*.py -s

@@ -4,18 +4,19 @@ loop at the highest speedup that still gives the same result.
 In process: `guidance.simulate` (the sampled-data loop on eq 2 the reproduction uses), both
 controllers, at dt 10 ms and 50 ms; simulated seconds per wall-clock second.
 
-Through MAVLink: the SITL stub and the service as separate processes over loopback UDP,
-with a pilot that switches to GUIDED and arms (`tests/e2e_support.flight`), the stub
-running at `--speedup N` (its streams and model in simulation time; the service's control
-rate follows the pose stream, 50 Hz of simulation time). The run at 1x (real time) is the
-reference; N doubles while the result stays the same, and stops at the first run that
-differs (twice: a run that differs is flown once more). "The same result" is the flight a
-user judges (`guidance.flight_summary`) over the reference's mission time: RMS and max
-cross-track within 1 cm of the reference, the peak yaw-rate command within 0.05 rad/s, and
-the flown track (the stub's true pose, both runs aligned at their first velocity setpoint)
-never more than 2 cm from the reference's. The final error is printed but not judged: the
-service ends a mission as soon as the vehicle is within 5 cm of the last waypoint, so it
-is below 5 cm by construction and its exact value is the luck of the last pose sample.
+Through MAVLink: the SITL stub (its ideal vehicle, `--vehicle ideal`) and the service as
+separate processes over loopback UDP, with a pilot that switches to GUIDED and arms
+(`tests/e2e_support.flight`), the stub running at `--speedup N` (its streams and model in
+simulation time; the service's control rate follows the pose stream, 50 Hz of simulation
+time). The run at 1x (real time) is the reference; N doubles while the result stays the
+same, and stops at the first run that differs (twice: a run that differs is flown once
+more). "The same result" is the flight a user judges (`guidance.flight_summary`) over the
+reference's mission time: RMS and max cross-track within 1 cm of the reference, the peak
+yaw-rate command within 0.05 rad/s, and the flown track (the stub's true pose, both runs
+aligned at their first velocity setpoint) never more than 2 cm from the reference's. The
+final error is printed but not judged: the service ends a mission as soon as the vehicle is
+within 5 cm of the last waypoint, so it is below 5 cm by construction and its exact value is
+the luck of the last pose sample.
 
     .venv/bin/python benchmarks/simulation_speed.py [--quick]
 """
@@ -114,9 +115,11 @@ async def fly(scenario_name: str, speedup: float) -> Flown:
     preset = f'[controller]\npreset = "{scenario.preset}"\n'
     budget_s = 60.0 + 3.0 * scenario.reference_path().duration_s / speedup
     with tempfile.TemporaryDirectory(prefix="bench-flight-") as tmp:
-        async with flight(
-            Path(tmp), scenario_name, preset, stub_args=("--speedup", f"{speedup:g}")
-        ) as f:
+        # The ideal vehicle: the paper's scenarios as the paper flies them (on the stub's
+        # identified ArduSub the shipped controller's yaw-rate limit cycle makes each run
+        # its own, docs/vehicle.md).
+        stub_args = ("--speedup", f"{speedup:g}", "--vehicle", "ideal")
+        async with flight(Path(tmp), scenario_name, preset, stub_args=stub_args) as f:
             await f.service.wait_log("-> ready")
             await f.pilot.engage()
             began = time.perf_counter()

@@ -6,7 +6,7 @@ Constants, and builders for the few messages the service sends. No I/O.
 from __future__ import annotations
 
 from guidance.link import MavMessage, mavlink_dialect
-from guidance.types import Command
+from guidance.types import Command, TrackTarget
 
 m = mavlink_dialect
 
@@ -60,11 +60,12 @@ def _position_target(
     surge_m_s: float = 0.0,
     yaw_rate_rad_s: float = 0.0,
     vz_m_s: float = 0.0,
+    sway_m_s: float = 0.0,
 ) -> MavMessage:
     """SET_POSITION_TARGET_LOCAL_NED; fields a type_mask ignores are sent as zero."""
     return m.MAVLink_set_position_target_local_ned_message(
         time_boot_ms, target[0], target[1], frame, type_mask, *position_m,
-        surge_m_s, 0.0, vz_m_s,  # velocity: forward and down
+        surge_m_s, sway_m_s, vz_m_s,  # velocity: forward, right and down
         0.0, 0.0, 0.0,  # acceleration
         0.0, yaw_rate_rad_s,  # yaw, yaw rate
     )  # fmt: skip
@@ -73,16 +74,38 @@ def _position_target(
 def surge_yaw_rate_setpoint(
     time_boot_ms: int, target: tuple[int, int], command: Command, vz_m_s: float = 0.0
 ) -> MavMessage:
-    """Body frame, type_mask 1479: vx = surge, vz (0: hold depth) and the yaw rate."""
+    """Body frame, type_mask 1479: vx = surge, vy = sway (0 for an underactuated vehicle),
+    vz (0: hold depth) and the yaw rate."""
     return _position_target(
         time_boot_ms,
         target,
         FRAME_BODY_NED,
         TYPE_MASK_SURGE_YAW_RATE,
         surge_m_s=command.surge_m_s,
+        sway_m_s=command.sway_m_s,
         vz_m_s=vz_m_s,
         yaw_rate_rad_s=command.yaw_rate_rad_s,
     )
+
+
+def track_setpoint(
+    time_boot_ms: int,
+    target: tuple[int, int],
+    track: TrackTarget,
+    yaw_rate_rad_s: float,
+    down_m: float,
+    vz_m_s: float,
+) -> MavMessage:
+    """A moving position target with its velocity and a yaw rate (local NED, type_mask 1472):
+    ArduSub's position controller keeps the vehicle on the point (surge and sway), and holds
+    the last point if the stream stops."""
+    return m.MAVLink_set_position_target_local_ned_message(
+        time_boot_ms, target[0], target[1], FRAME_LOCAL_NED, TYPE_MASK_HOLD,
+        track.north_m, track.east_m, down_m,
+        track.north_m_s, track.east_m_s, vz_m_s,
+        0.0, 0.0, 0.0,  # acceleration
+        0.0, yaw_rate_rad_s,  # yaw, yaw rate
+    )  # fmt: skip
 
 
 def hold_setpoint(

@@ -11,12 +11,13 @@ One thread reads the link and keeps the track; calls from the caller's thread se
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import queue
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any, Self
@@ -26,7 +27,7 @@ from guidance.mission import MissionItem
 
 os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
-from pymavlink import mavutil  # noqa: E402  (the environment above selects MAVLink 2)
+from pymavlink import mavutil  # the environment above selects MAVLink 2
 
 m: Any = mavutil.mavlink
 
@@ -76,6 +77,9 @@ class Pilot:
         self.mode: int | None = None
         self.armed = False
         self.heartbeat_t_s = 0.0
+        self.heartbeat_period_s = 1.0
+        """Our HEARTBEAT's period; shorten it while the SITL runs faster than real time, or
+        its ground-station failsafe (a few seconds of simulated time) disarms the vehicle."""
         self.statustexts: list[str] = []
         self._connection: Any = None
         self._send_lock = threading.Lock()
@@ -140,7 +144,7 @@ class Pilot:
         self._listeners.append(listener)
 
     def _heartbeat_loop(self) -> None:
-        while not self._stop.wait(1.0):
+        while not self._stop.wait(self.heartbeat_period_s):
             self.send(
                 m.MAVLink_heartbeat_message(
                     m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE, 3
@@ -203,9 +207,7 @@ class Pilot:
         interval_us = 1e6 / self.pose_rate_hz
         for message_id in (m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, m.MAVLINK_MSG_ID_ATTITUDE):
             self.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, interval_us, wait=False)
-        self.command(
-            m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, wait=False
-        )
+        self.command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, wait=False)
 
     def wait_ready(self, timeout_s: float = 120.0) -> GeoPoint:
         """Until the autopilot streams a local position and has told its EKF origin."""
@@ -242,7 +244,9 @@ class Pilot:
 
     # -- commands -----------------------------------------------------------------------
 
-    def command(self, command: int, *params: float, wait: bool = True, timeout_s: float = 3.0) -> None:
+    def command(
+        self, command: int, *params: float, wait: bool = True, timeout_s: float = 3.0
+    ) -> None:
         """COMMAND_LONG to the autopilot; with `wait`, require MAV_RESULT_ACCEPTED."""
         values = list(params) + [0.0] * (7 - len(params))
         while not self._acks.empty():
@@ -280,14 +284,33 @@ class Pilot:
         """PARAM_SET, confirmed by the autopilot's PARAM_VALUE."""
         with self._lock:
             self._params.pop(name, None)
-        self.send(
-            m.MAVLink_param_set_message(1, 1, name.encode(), value, m.MAV_PARAM_TYPE_REAL32)
-        )
+        self.send(m.MAVLink_param_set_message(1, 1, name.encode(), value, m.MAV_PARAM_TYPE_REAL32))
         self.wait_for(
-            lambda: name in self._params and abs(self._params[name] - value) < 1e-4 * max(1, abs(value)),
+            lambda: (
+                name in self._params and abs(self._params[name] - value) < 1e-4 * max(1, abs(value))
+            ),
             timeout_s,
             f"PARAM_VALUE {name} = {value}",
         )
+
+    def get_param(self, name: str, timeout_s: float = 3.0) -> float:
+        """PARAM_REQUEST_READ, answered by the autopilot's PARAM_VALUE."""
+        with self._lock:
+            self._params.pop(name, None)
+        self.send(m.MAVLink_param_request_read_message(1, 1, name.encode(), -1))
+        self.wait_for(lambda: name in self._params, timeout_s, f"PARAM_VALUE {name}")
+        with self._lock:
+            return self._params[name]
+
+    @contextlib.contextmanager
+    def param_set_to(self, name: str, value: float) -> Iterator[None]:
+        """Set a parameter for the length of a `with` block, then restore it."""
+        previous = self.get_param(name)
+        self.set_param(name, value)
+        try:
+            yield
+        finally:
+            self.set_param(name, previous)
 
     # -- missions -------------------------------------------------------------------------
 

@@ -23,6 +23,13 @@ from guidance.paths import DEFAULT_CONFIG
 from guidance.signing import KeyFileError, read_key_file
 from guidance.telemetry import TelemetryConfig
 
+SERVICE_OPTIONS = replace(DEFAULT_OPTIONS, fully_actuated=True)
+"""The service's default `[controller.extended]`: ArduSub's vectored frames (the BlueROV2
+and its kin) are fully actuated in the horizontal plane; `fully_actuated = false` flies
+surge and yaw rate only."""
+_DEFAULT_PRESETS = {"extended": "extended", "bio": "table1", "smc": "table1"}
+"""The gains each controller flies unless a preset is named."""
+
 _GAIN_KEYS = ("k1", "k2", "delta1", "delta2", "a1", "a2", "b1", "b2", "d1", "d2")
 
 
@@ -37,19 +44,19 @@ class AutopilotConfig:
     pose_rate_hz: float = 50.0
     engage: bool = False
     reconnect_delay_s: float = 1.0
-    whole_degree_yaw_rate: bool = False
+    whole_degree_yaw_rate: bool = True
     signing_key_file: str = ""
     signing_key: bytes | None = field(default=None, repr=False)  # read from signing_key_file
 
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    name: str = "bio"
-    preset: str = "table1"
-    gains: Gains = PRESETS["table1"]
+    name: str = "extended"
+    preset: str = "extended"
+    gains: Gains = PRESETS["extended"]
     speed_m_s: float = 0.5
     start: str = "vehicle"
-    extended: ExtendedOptions = DEFAULT_OPTIONS  # [controller.extended], for "extended"
+    extended: ExtendedOptions = SERVICE_OPTIONS  # [controller.extended], for "extended"
 
 
 @dataclass(frozen=True)
@@ -64,6 +71,7 @@ class MissionConfig:
     max_range_m: float = 5000.0
     done_tolerance_m: float = 0.05
     done_timeout_s: float = 30.0
+    done_speed_m_s: float = 0.1
     end_action: str = "hold"
     poll_interval_s: float = 2.0
 
@@ -132,9 +140,7 @@ def _signing(section: Section) -> dict[str, Any]:
 def _controller(section: Section) -> ControllerConfig:
     d = ControllerConfig()
     name = section.string("name", d.name, choices=CONTROLLER_NAMES)
-    # The extended controller flies its own preset unless one is named.
-    default_preset = "extended" if name == "extended" else d.preset
-    preset = section.string("preset", default_preset, choices=tuple(PRESETS))
+    preset = section.string("preset", _DEFAULT_PRESETS[name], choices=tuple(PRESETS))
     base = PRESETS[preset]
     overrides = {
         key: section.number(key, getattr(base, key), positive=True)
@@ -147,7 +153,7 @@ def _controller(section: Section) -> ControllerConfig:
         gains=replace(base, **overrides),
         speed_m_s=section.number("speed_m_s", d.speed_m_s, positive=True, max=5.0),
         start=section.string("start", d.start, choices=("vehicle", "first_waypoint")),
-        extended=read_extended_options(section.section("extended")),
+        extended=read_extended_options(section.section("extended"), d.extended),
     )
     section.finish()
     return config
@@ -186,6 +192,7 @@ def _mission(section: Section) -> MissionConfig:
             "done_tolerance_m", d.done_tolerance_m, positive=True, max=100.0
         ),
         done_timeout_s=section.number("done_timeout_s", d.done_timeout_s, positive=True),
+        done_speed_m_s=section.number("done_speed_m_s", d.done_speed_m_s, positive=True, max=5.0),
         end_action=section.string("end_action", d.end_action, choices=("hold", "zero")),
         poll_interval_s=section.number("poll_interval_s", d.poll_interval_s, min=0.0, max=3600.0),
     )

@@ -24,7 +24,7 @@ from matplotlib.figure import Figure
 from guidance.ardusub import TYPE_MASK_HOLD
 from guidance.config import ServiceConfig, load_config
 from guidance.engagement import State
-from guidance.flight_summary import FlightSummary, SetpointRecord, TrackPoint, summarise
+from guidance.flight_summary import FlightSummary, SetpointRecord, TrackPoint, is_hold, summarise
 from guidance.ground_station import GroundStation
 from guidance.mission import mission_items_from_local
 from guidance.path import ReferencePath
@@ -108,7 +108,12 @@ def read_setpoints(path: Path) -> list[SetpointRecord]:
     records = []
     for r in map(json.loads, path.read_text().splitlines()):
         if r.get("accepted", True):
-            records.append(SetpointRecord(r["t_s"], r["vx"], r["yaw_rate"], r["type_mask"]))
+            # A moving position target's velocity is in north-east: its speed stands for
+            # the surge.
+            speed_m_s = (
+                math.hypot(r["vx"], r["vy"]) if r["type_mask"] == TYPE_MASK_HOLD else r["vx"]
+            )
+            records.append(SetpointRecord(r["t_s"], speed_m_s, r["yaw_rate"], r["type_mask"]))
     return records
 
 
@@ -170,7 +175,8 @@ async def run_demo(options: DemoOptions) -> DemoResult:
             await service_task
     track = read_track(track_log)
     setpoints = read_setpoints(setpoint_log)
-    holds = [s.t_s for s in setpoints if s.type_mask == TYPE_MASK_HOLD]
+    moving = [i for i, s in enumerate(setpoints) if not is_hold(s)]
+    holds = [s.t_s for s in setpoints[moving[0] :] if is_hold(s)] if moving else []
     done_t = holds[0] if holds else (track[-1].t_s if track else None)
     summary = summarise(track, setpoints, scenario.waypoints_m, end_t_s=done_t)
     figure = plot_flight(
@@ -203,7 +209,7 @@ def plot_flight(
         f"{scenario.name}: {config.controller.name} controller, U = "
         f"{config.controller.speed_m_s:.2f} m/s, over MAVLink"
     )
-    flown = [s for s in setpoints if s.type_mask != TYPE_MASK_HOLD]
+    flown = [s for s in setpoints if not is_hold(s)]
     t0 = flown[0].t_s if flown else 0.0
     surge = figure.add_subplot(grid[0, 1])
     surge.plot([s.t_s - t0 for s in setpoints], [s.surge_m_s for s in setpoints], "C1")

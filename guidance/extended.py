@@ -28,7 +28,18 @@ that into bounded commands) and adds what a BlueROV2-class vehicle needs:
    0.5 m/s, so a vehicle starting off the path is still converging at the first corner.
    Here `kappa = lambda / U^2` with the leg's speed `U`, so the rate is `lambda` (1 /s by
    default) at any speed: `kappa = 4` at 0.5 m/s, the paper's 1 at 1 m/s.
-5. Its preset (`PRESETS["extended"]`) has a wide boundary layer, `delta2 = 0.3` (the paper's
+6. For a fully actuated vehicle (a vectored ROV, `fully_actuated`) it hands the autopilot
+   the virtual trajectory itself: each command carries layer 1's point `eta_v` and its
+   velocity `V_v` (eq 16) as a moving position target (`TrackTarget`), which the
+   autopilot's own position controller follows with surge and sway, and eq 18's yaw rate
+   turns the hull along it. This departs from the paper where the vehicle allows it: the
+   paper's surge law (eq 12's `u_c`) exists because its vehicle cannot move sideways; a
+   vectored ROV can, and its autopilot's tuned velocity loop then removes the lateral error
+   and the speed deficit that a surge/yaw-rate command leaves (measured on ArduSub: a
+   commanded surge reaches about two thirds of itself, and the vehicle slides sideways after
+   each turn). The current estimate is off in this form: the autopilot's position loop
+   closes on the ground track. If the stream stops, ArduSub holds the last point.
+7. Its preset (`PRESETS["extended"]`) has a wide boundary layer, `delta2 = 0.3` (the paper's
    0.08 turns a 0.15-0.25 s yaw lag into a limit cycle, DESIGN.md 2a) and a gentle
    along-track law (`k1 = 0.5`, `delta1 = 0.5`) that a surge lag cannot make oscillate.
 
@@ -48,7 +59,7 @@ from guidance.limits import Limits, clamp
 from guidance.path import ReferencePath, ReferenceValues
 from guidance.shunting import shunting_rate, shunting_step
 from guidance.smc import MIN_DENOMINATOR, body_error, clip_error
-from guidance.types import Pose
+from guidance.types import Command, Pose, TrackTarget
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +86,7 @@ class ExtendedOptions:
     aligned_rad: float = math.radians(10.0)
     misaligned_rad: float = math.radians(45.0)
     wait_fraction: float = 0.1
+    fully_actuated: bool = False  # hand the autopilot the virtual point (module doc, item 6)
 
     def __post_init__(self) -> None:
         for field in fields(self):
@@ -206,6 +218,8 @@ class ExtendedController(_TrackingController):
         self._previous_pose = Pose(0.0, 0.0, 0.0)
         self._crab = NO_CRAB
         self._timing: ReferenceValues = (0.0, 0.0, 0.0, 0.0, 0, False)
+        self._track: TrackTarget | None = None
+        self._sway_m_s = 0.0
 
     def _governor_settings(self) -> GovernorSettings:
         o, limits = self.options, self.limits
@@ -277,7 +291,7 @@ class ExtendedController(_TrackingController):
         g, o = self.gains, self.options
         vx, vy, vpsi = self._layer1
         if dt_s > 0.0:
-            if o.estimate_current:
+            if o.estimate_current and not o.fully_actuated:
                 self.observer.update(self._previous_pose, pose, self._limiter.last, dt_s)
             self.virtual_x_m += vx.step(self._e1[0], dt_s)
             self.virtual_y_m += vy.step(self._e1[1], dt_s)
@@ -327,7 +341,19 @@ class ExtendedController(_TrackingController):
             + c.water_speed_m_s * math.cos(spsi.value)
             + reaching(sx.value, g.k1, g.delta1, self._surge_accel_max_m_s2)
         )
+        if o.fully_actuated:
+            cos_yaw, sin_yaw = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+            self._track = TrackTarget(self.virtual_x_m, self.virtual_y_m, vx.value, vy.value)
+            surge = vx.value * cos_yaw + vy.value * sin_yaw
+            self._sway_m_s = -vx.value * sin_yaw + vy.value * cos_yaw
         return surge, yaw_rate
+
+    def step(self, pose: Pose, t_s: float) -> Command:
+        """The base step; a fully actuated vehicle's command carries the virtual point."""
+        command = super().step(pose, t_s)
+        if not self.options.fully_actuated:
+            return command
+        return replace(command, sway_m_s=self._sway_m_s, target=self._track)
 
     @property
     def _surge_accel_max_m_s2(self) -> float:

@@ -9,7 +9,7 @@ unknown keys and bad values are a `ConfigError` naming the file, the key and the
 from __future__ import annotations
 
 import math
-from dataclasses import fields
+from dataclasses import fields, replace
 from typing import Any
 
 from guidance.configfile import ConfigError, Section
@@ -26,14 +26,16 @@ def config_key(field_name: str) -> tuple[str, bool]:
     return field_name, False
 
 
-def read_extended_options(section: Section) -> ExtendedOptions:
-    """The options in `section` (an empty table gives `DEFAULT_OPTIONS`)."""
+def read_extended_options(
+    section: Section, base: ExtendedOptions = DEFAULT_OPTIONS
+) -> ExtendedOptions:
+    """The options in `section` over `base` (an empty table gives `base`)."""
     values: dict[str, Any] = {}
     for field in fields(ExtendedOptions):
         key, in_degrees = config_key(field.name)
         if not section.has(key):
             continue
-        default = getattr(DEFAULT_OPTIONS, field.name)
+        default = getattr(base, field.name)
         if isinstance(default, bool):
             values[field.name] = section.boolean(key)
         else:
@@ -41,6 +43,6 @@ def read_extended_options(section: Section) -> ExtendedOptions:
             values[field.name] = math.radians(number) if in_degrees else number
     section.finish()
     try:
-        return ExtendedOptions(**values)
+        return replace(base, **values)
     except ValueError as exc:
         raise ConfigError(section.file, section.key("").rstrip("."), str(exc)) from None

@@ -57,6 +57,16 @@ class FlightSummary:
         ]
 
 
+def is_hold(setpoint: SetpointRecord) -> bool:
+    """The end hold: a position target (type_mask 1472) that does not move and does not
+    turn. A fully actuated vehicle's moving position targets have the same mask."""
+    return (
+        setpoint.type_mask == TYPE_MASK_HOLD
+        and setpoint.surge_m_s == 0.0
+        and setpoint.yaw_rate_rad_s == 0.0
+    )
+
+
 def summarise(
     track: Sequence[TrackPoint],
     setpoints: Sequence[SetpointRecord],
@@ -65,7 +75,7 @@ def summarise(
 ) -> FlightSummary:
     """Figures of the flight from the first velocity setpoint to `end_t_s` (or the end of
     the track); the final error is that of the track's last sample."""
-    flown = [s for s in setpoints if s.type_mask != TYPE_MASK_HOLD]
+    flown = [s for s in setpoints if not is_hold(s)]
     if not flown or not track:
         raise ValueError("no velocity setpoints or no track: nothing was flown")
     start_t_s = flown[0].t_s

@@ -18,8 +18,9 @@ import json
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from enum import StrEnum
 from typing import ClassVar
 
@@ -47,6 +48,8 @@ _SUPERVISE_PERIOD_S = 0.1
 _STREAM_STALE_S = 2.0
 _REQUEST_RETRY_S = 1.0
 _RETRY_S = 2.0
+_SPEED_WINDOW_S = 0.5
+"""The vehicle's speed for the done check is its displacement over this long."""
 _POLL_DUTY_FACTOR = 20.0
 """Mission polls are spaced at least this many download durations apart."""
 # A reader that has been handling one message this long is stuck (the watchdog stops).
@@ -185,6 +188,7 @@ class GuidanceService:
         self._depth_law = VerticalSpeedLaw(config.depth)
         self._depth_profile: DepthProfile | None = None
         self._vz_m_s = 0.0
+        self._target_down_m = 0.0
         self._assembler = PoseAssembler(config.loop.max_pose_range_m)
         self._period_s = 1.0 / config.loop.setpoint_rate_hz
         self._start_wall = clock()
@@ -206,6 +210,7 @@ class GuidanceService:
         self._path_base = _PathBase(0, False)
         self._mission_complete = False
         self._finished_since_t_s: float | None = None
+        self._recent_positions: deque[tuple[float, float, float]] = deque()
         self._hold_point: NedPoint | None = None
         # Pose and commands
         self.last_pose: PoseSample | None = None
@@ -514,24 +519,39 @@ class GuidanceService:
         # The controller saturates and rate-limits its commands itself (config [limits]).
         command = self.controller.step(sample.pose, sample.t_s)
         if self._depth_profile is not None:
+            # The depth of the point the vehicle is sent to: the moving position target of
+            # a fully actuated vehicle, else the reference point.
             snapshot = self.controller.snapshot()
-            target_down_m = self._depth_profile.target_down_m(
-                int(snapshot["leg"]), snapshot["reference_x_m"], snapshot["reference_y_m"]
-            )
+            x_m, y_m = snapshot["reference_x_m"], snapshot["reference_y_m"]
+            if command.target is not None:
+                x_m, y_m = command.target.north_m, command.target.east_m
+            target_down_m = self._depth_profile.target_down_m(int(snapshot["leg"]), x_m, y_m)
             self._vz_m_s = self._depth_law.step(target_down_m, sample.down_m, sample.t_s)
+            self._target_down_m = target_down_m
+        else:
+            self._target_down_m = sample.down_m
         self._send_command(command, "track")
         self._check_complete(sample)
 
     def _check_complete(self, sample: PoseSample) -> None:
         if not self.controller.reference_finished:
             self._finished_since_t_s = None
+            self._recent_positions.clear()
             return
         if self._finished_since_t_s is None:
             self._finished_since_t_s = sample.t_s
         last = self.controller.path.last_waypoint_m
         distance_m = math.hypot(sample.pose.x_m - last[0], sample.pose.y_m - last[1])
         waited_s = sample.t_s - self._finished_since_t_s
-        if distance_m <= self.config.mission.done_tolerance_m:
+        recent = self._recent_positions
+        recent.append((sample.t_s, sample.pose.x_m, sample.pose.y_m))
+        while recent[-1][0] - recent[0][0] > _SPEED_WINDOW_S and len(recent) > 2:
+            recent.popleft()
+        (t0_s, x0_m, y0_m), (t1_s, x1_m, y1_m) = recent[0], recent[-1]
+        span_s = t1_s - t0_s
+        speed_m_s = math.hypot(x1_m - x0_m, y1_m - y0_m) / span_s if span_s > 0.0 else math.inf
+        slow = span_s >= 0.5 * _SPEED_WINDOW_S and speed_m_s <= self.config.mission.done_speed_m_s
+        if distance_m <= self.config.mission.done_tolerance_m and slow:
             how = "within tolerance"
         elif waited_s >= self.config.mission.done_timeout_s:
             how = f"done timeout ({waited_s:.0f} s)"
@@ -620,6 +640,7 @@ class GuidanceService:
         if self._yaw_quantizer is not None:
             self._yaw_quantizer.reset()
         self._finished_since_t_s = None
+        self._recent_positions.clear()
         return True
 
     # ------------------------------------------------------------------ state machine
@@ -686,14 +707,29 @@ class GuidanceService:
         if self._yaw_quantizer is not None:
             if flying and self.last_pose is not None:
                 yaw_rate = self._yaw_quantizer.quantize(command.yaw_rate_rad_s, self.last_pose.t_s)
-                wire = Command(command.surge_m_s, yaw_rate)
+                wire = replace(command, yaw_rate_rad_s=yaw_rate)
             else:
                 self._yaw_quantizer.reset()
-        if self.target is not None and self._send(
-            ardusub.surge_yaw_rate_setpoint(self._time_boot_ms(), self.target, wire, vz_m_s)
-        ):
+        tracking_target = flying and wire.target is not None
+        type_mask = ardusub.TYPE_MASK_HOLD if tracking_target else ardusub.TYPE_MASK_SURGE_YAW_RATE
+        if self.target is not None and self._send(self._setpoint(wire, vz_m_s, tracking_target)):
             self.counters.setpoints_sent += 1
-        self._sent(reason, command, ardusub.TYPE_MASK_SURGE_YAW_RATE)
+        self._sent(reason, command, type_mask)
+
+    def _setpoint(self, wire: Command, vz_m_s: float, tracking_target: bool) -> MavMessage:
+        """The SET_POSITION_TARGET_LOCAL_NED for a command: a moving position target when
+        the controller gives one, else surge and yaw rate in the body frame."""
+        assert self.target is not None
+        if tracking_target and wire.target is not None:
+            return ardusub.track_setpoint(
+                self._time_boot_ms(),
+                self.target,
+                wire.target,
+                wire.yaw_rate_rad_s,
+                self._target_down_m,
+                vz_m_s,
+            )
+        return ardusub.surge_yaw_rate_setpoint(self._time_boot_ms(), self.target, wire, vz_m_s)
 
     def _send_end_setpoint(self) -> None:
         point = self._hold_point
@@ -718,8 +754,14 @@ class GuidanceService:
                     "t_s": self.last_pose.t_s if self.last_pose else None,
                     "surge_m_s": command.surge_m_s,
                     "yaw_rate_rad_s": command.yaw_rate_rad_s,
+                    "sway_m_s": command.sway_m_s,
                     "type_mask": type_mask,
                     "reason": reason,
+                    **(
+                        {"target_x_m": command.target.north_m, "target_y_m": command.target.east_m}
+                        if command.target is not None
+                        else {}
+                    ),
                 }
             )
 
@@ -924,6 +966,7 @@ class GuidanceService:
             if path is not None:
                 self.controller.replace_path(path, self.last_pose.t_s)
                 self._finished_since_t_s = None
+                self._recent_positions.clear()
         self._update_state()
 
     # ------------------------------------------------------------------ telemetry

@@ -119,6 +119,7 @@ _SETPOINT: tuple[Field, ...] = (
     Field("t_s", NUM, "Service time of the latest pose when it was sent.", nullable=True),
     Field("surge_m_s", NUM, "Surge speed sent (vx of SET_POSITION_TARGET_LOCAL_NED)."),
     Field("yaw_rate_rad_s", NUM, "Yaw rate sent."),
+    Field("sway_m_s", NUM, "Sway speed sent (vy); 0 for an underactuated vehicle.", optional=True),
     Field("type_mask", INT, "MAVLink type_mask (1479 surge + yaw rate).", minimum=0, maximum=65535),
     Field("reason", STR, "Why it was sent, e.g. `track`, `done`, `hold`, `fault`."),
     Field("target_x_m", NUM, "Position target north, for a hold setpoint.", nullable=True),

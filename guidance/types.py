@@ -18,11 +18,29 @@ class Pose:
 
 
 @dataclass(frozen=True, slots=True)
+class TrackTarget:
+    """A moving point for the autopilot's own position controller: where the vehicle should
+    be now (local NED) and how that point moves."""
+
+    north_m: float
+    east_m: float
+    north_m_s: float
+    east_m_s: float
+
+
+@dataclass(frozen=True, slots=True)
 class Command:
-    """Body-frame velocity command (the paper's q_c = [u_c, r_c])."""
+    """Body-frame velocity command (the paper's q_c = [u_c, r_c]).
+
+    For a fully actuated vehicle a command may carry a `target` instead: the autopilot then
+    holds the vehicle on that moving point with its position controller (surge and sway as
+    it needs), `yaw_rate_rad_s` turns the hull, and `surge_m_s` / `sway_m_s` are the
+    target's velocity in the body frame (for telemetry)."""
 
     surge_m_s: float
     yaw_rate_rad_s: float
+    sway_m_s: float = 0.0
+    target: TrackTarget | None = None
 
 
 ZERO_COMMAND = Command(0.0, 0.0)

@@ -22,7 +22,15 @@ from typing import Any
 from guidance.configfile import ConfigError
 from guidance.link import LinkUrlError, parse_link_url
 from sitl.ardusub import MODES_BY_NAME
-from sitl.config import BODY_VELOCITY_MODES, DEFAULT_SITL_CONFIG, SitlConfig, load_config
+from sitl.config import (
+    BODY_VELOCITY_MODES,
+    DEFAULT_SITL_CONFIG,
+    VEHICLES,
+    SitlConfig,
+    load_config,
+    vehicle_model,
+    vehicle_truncates_yaw_rate,
+)
 from sitl.missionfile import MissionFileError
 from sitl.server import SitlVehicle
 
@@ -85,7 +93,7 @@ def _integer_in(low: int, high: int) -> Callable[[str], int]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="guidance-sitl",
-        description="A kinematic ArduSub-like MAVLink vehicle (SITL stub).",
+        description="An ArduSub-like MAVLink vehicle (SITL stub).",
     )
     p.add_argument(
         "--config", metavar="FILE", help=f"configuration (default {DEFAULT_SITL_CONFIG})"
@@ -106,12 +114,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-origin", action="store_true", help="no EKF origin at start")
     p.add_argument("--gcs-streams", action="store_true", help="stream pose messages unasked")
     p.add_argument(
-        "--ardusub-yaw-rate", action="store_true",
-        help="fly yaw rates as ArduSub does: whole deg/s, positive capped at 60",
+        "--vehicle", choices=VEHICLES,
+        help="the vehicle's dynamics: ardusub (identified on a real ArduSub, the default) or "
+        "ideal (the paper's eq 2, flown exactly)",
+    )  # fmt: skip
+    p.add_argument(
+        "--ardusub-yaw-rate", action=argparse.BooleanOptionalAction, default=None,
+        help="fly yaw rates as ArduSub does: whole deg/s, positive capped at 60 "
+        "(the ardusub vehicle's default)",
     )  # fmt: skip
     p.add_argument("--body-velocity", choices=BODY_VELOCITY_MODES, help="body velocity handling")
-    p.add_argument("--surge-lag", type=_non_negative, metavar="S", help="velocity lag, s")
-    p.add_argument("--yaw-rate-lag", type=_non_negative, metavar="S", help="yaw-rate lag, s")
+    p.add_argument(
+        "--surge-lag", type=_non_negative, metavar="S", help="velocity lag (its fast part), s"
+    )
+    p.add_argument(
+        "--yaw-rate-lag", type=_non_negative, metavar="S", help="yaw-rate lag (its fast part), s"
+    )
     p.add_argument("--max-speed", type=_non_negative, metavar="M_S", help="speed limit, 0 none")
     p.add_argument(
         "--max-yaw-rate", type=_non_negative, metavar="DEG_S", help="yaw-rate limit, 0 none"
@@ -135,7 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_from_args(args: argparse.Namespace) -> SitlConfig:
     """The configuration file with the command line's overrides applied."""
-    config = load_config(args.config) if args.config else _default_config()
+    vehicle = args.vehicle
+    config = load_config(args.config, vehicle) if args.config else _default_config(vehicle)
     changes: dict[str, Any] = {}
     model_changes: dict[str, float] = {}
     noise_changes: dict[str, Any] = {}
@@ -160,11 +179,12 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
     for flag, key in (
         ("no_origin", "set_origin"),
         ("gcs_streams", "gcs_streams"),
-        ("ardusub_yaw_rate", "ardusub_yaw_rate"),
         ("prearm_fail", "prearm_fail"),
     ):
         if getattr(args, flag):
             changes[key] = flag != "no_origin"
+    if args.ardusub_yaw_rate is not None:
+        changes["ardusub_yaw_rate"] = args.ardusub_yaw_rate
     if args.surge_lag is not None:
         model_changes["surge_lag_s"] = args.surge_lag
     if args.yaw_rate_lag is not None:
@@ -190,8 +210,15 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
     return dataclasses.replace(config, **changes)
 
 
-def _default_config() -> SitlConfig:
-    return load_config(DEFAULT_SITL_CONFIG) if DEFAULT_SITL_CONFIG.exists() else SitlConfig()
+def _default_config(vehicle: str | None = None) -> SitlConfig:
+    """The shipped configuration (the built-in defaults without it), for `vehicle`."""
+    if DEFAULT_SITL_CONFIG.exists():
+        return load_config(DEFAULT_SITL_CONFIG, vehicle)
+    if vehicle is None:
+        return SitlConfig()
+    return SitlConfig(
+        model=vehicle_model(vehicle), ardusub_yaw_rate=vehicle_truncates_yaw_rate(vehicle)
+    )
 
 
 async def run(config: SitlConfig) -> int:

@@ -27,6 +27,23 @@ DEFAULT_LINKS = ("udpin:127.0.0.1:14551", "udpin:127.0.0.1:14550", "tcpin:127.0.
 DEFAULT_ORIGIN = GeoPoint(-35.363261, 149.165230, 0.0)  # ArduPilot SITL's home (CMAC)
 DEFAULT_START = Pose(0.0, 0.0, 0.0)
 BODY_VELOCITY_MODES = ("at_receipt", "follows_heading")
+VEHICLES = ("ardusub", "ideal")
+"""The stub's vehicles: "ardusub", the response identified on a real ArduSub SITL
+(`ModelOptions.ardusub()`, ArduSub's whole-degree yaw rate; docs/vehicle.md), and "ideal",
+the paper's eq 2 flown exactly and at once (`ModelOptions()`, rates as commanded)."""
+DEFAULT_VEHICLE = "ardusub"
+
+
+def vehicle_model(vehicle: str) -> ModelOptions:
+    """The dynamics of one of `VEHICLES`."""
+    if vehicle not in VEHICLES:
+        raise ValueError(f"unknown vehicle {vehicle!r} (one of {', '.join(VEHICLES)})")
+    return ModelOptions.ardusub() if vehicle == "ardusub" else ModelOptions()
+
+
+def vehicle_truncates_yaw_rate(vehicle: str) -> bool:
+    """Whether one of `VEHICLES` flies yaw rates in whole degrees per second, as ArduSub."""
+    return vehicle == "ardusub"
 
 
 @dataclass(frozen=True)
@@ -53,9 +70,9 @@ class SitlConfig:
     heartbeat_hz: float = 1.0
     sys_status_hz: float = 1.0
     mission_current_hz: float = 1.0
-    model: ModelOptions = field(default_factory=ModelOptions)
+    model: ModelOptions = field(default_factory=lambda: vehicle_model(DEFAULT_VEHICLE))
     body_velocity: str = "at_receipt"  # or "follows_heading" (the paper's eq 2)
-    ardusub_yaw_rate: bool = False
+    ardusub_yaw_rate: bool = vehicle_truncates_yaw_rate(DEFAULT_VEHICLE)
     noise: NoiseOptions = field(default_factory=NoiseOptions)
     prearm_fail: bool = False
     mission_max_count: int = 655  # MISSION_COUNT limit, home included
@@ -102,43 +119,65 @@ def _links(section: Section) -> tuple[tuple[str, ...], int]:
     return urls, instance
 
 
-def _optional_limit(section: Section, name: str) -> float:
+def _optional_limit(section: Section, name: str, default: float = math.inf) -> float:
     """A limit where 0 means none."""
-    value = section.number(name, 0.0, min=0.0)
+    value = section.number(name, 0.0 if math.isinf(default) else default, min=0.0)
     return math.inf if value == 0.0 else value
 
 
-def _model(model: Section, current: Section) -> ModelOptions:
-    defaults = ModelOptions()
+def _model(model: Section, current: Section, base: ModelOptions) -> ModelOptions:
+    """The [model] and [current] tables over the vehicle's dynamics `base` (a key left out
+    keeps the vehicle's value)."""
     speed = current.number("speed_m_s", 0.0, min=0.0)
     direction = math.radians(current.number("direction_deg", 0.0))
     current.finish()
-    options = ModelOptions(
-        surge_lag_s=model.number("surge_lag_s", 0.0, min=0.0),
-        yaw_rate_lag_s=model.number("yaw_rate_lag_s", 0.0, min=0.0),
-        max_speed_m_s=_optional_limit(model, "max_speed_m_s"),
-        max_yaw_rate_rad_s=math.radians(_optional_limit(model, "max_yaw_rate_deg_s")),
+
+    def at_least_0(name: str) -> float:
+        value: float = getattr(base, name)
+        return model.number(name, value, min=0.0)
+
+    def positive(name: str) -> float:
+        value: float = getattr(base, name)
+        return model.number(name, value, positive=True)
+
+    return ModelOptions(
+        surge_lag_s=at_least_0("surge_lag_s"),
+        yaw_rate_lag_s=at_least_0("yaw_rate_lag_s"),
+        velocity_fast_gain=positive("velocity_fast_gain"),
+        velocity_integral_time_s=at_least_0("velocity_integral_time_s"),
+        velocity_delay_s=at_least_0("velocity_delay_s"),
+        yaw_fast_gain=positive("yaw_fast_gain"),
+        yaw_heading_gain_1_s=at_least_0("yaw_heading_gain_1_s"),
+        yaw_integral_time_s=at_least_0("yaw_integral_time_s"),
+        yaw_delay_s=at_least_0("yaw_delay_s"),
+        max_speed_m_s=_optional_limit(model, "max_speed_m_s", base.max_speed_m_s),
+        max_yaw_rate_rad_s=math.radians(
+            _optional_limit(model, "max_yaw_rate_deg_s", math.degrees(base.max_yaw_rate_rad_s))
+        ),
         current_n_m_s=speed * math.cos(direction),
         current_e_m_s=speed * math.sin(direction),
-        position_gain_1_s=model.number(
-            "position_gain_1_s", defaults.position_gain_1_s, positive=True
+        position_gain_1_s=positive("position_gain_1_s"),
+        position_speed_m_s=positive("position_speed_m_s"),
+        position_accel_m_s2=_optional_limit(model, "position_accel_m_s2", base.position_accel_m_s2),
+        heading_gain_1_s=positive("heading_gain_1_s"),
+        heading_rate_rad_s=math.radians(
+            model.number("heading_rate_deg_s", math.degrees(base.heading_rate_rad_s), positive=True)
         ),
-        position_speed_m_s=model.number(
-            "position_speed_m_s", defaults.position_speed_m_s, positive=True
-        ),
-        heading_gain_1_s=model.number("heading_gain_1_s", defaults.heading_gain_1_s, positive=True),
-        heading_rate_rad_s=math.radians(model.number("heading_rate_deg_s", 60.0, positive=True)),
-        velocity_timeout_s=model.number(
-            "velocity_timeout_s", defaults.velocity_timeout_s, positive=True
-        ),
+        velocity_timeout_s=positive("velocity_timeout_s"),
     )
-    return options
 
 
-def load_config(path: str | Path = DEFAULT_SITL_CONFIG) -> SitlConfig:
-    """Read and check a stub configuration file."""
+def load_config(path: str | Path = DEFAULT_SITL_CONFIG, vehicle: str | None = None) -> SitlConfig:
+    """Read and check a stub configuration file; `vehicle` (one of `VEHICLES`) replaces its
+    `[vehicle] model` (the command line's `--vehicle`)."""
     file = str(path)
     root = Section(read_toml(path), file)
+
+    vehicle_section = root.section("vehicle")
+    chosen = vehicle_section.string("model", DEFAULT_VEHICLE, choices=VEHICLES)
+    vehicle_section.finish()
+    if vehicle is not None:
+        chosen = vehicle
 
     identity = root.section("identity")
     sysid = identity.integer("sysid", 1, min=1, max=255)
@@ -187,9 +226,9 @@ def load_config(path: str | Path = DEFAULT_SITL_CONFIG) -> SitlConfig:
     streams.finish()
 
     model_section = root.section("model")
-    model = _model(model_section, root.section("current"))
+    model = _model(model_section, root.section("current"), vehicle_model(chosen))
     body_velocity = model_section.string("body_velocity", "at_receipt", choices=BODY_VELOCITY_MODES)
-    ardusub_yaw_rate = model_section.boolean("ardusub_yaw_rate", False)
+    ardusub_yaw_rate = model_section.boolean("ardusub_yaw_rate", vehicle_truncates_yaw_rate(chosen))
     model_section.finish()
 
     noise_section = root.section("noise")

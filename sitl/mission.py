@@ -20,7 +20,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from guidance.geodesy import GeoPoint, NedPoint, ned_to_geo
+from guidance.ardupilot_location import ardupilot_ned_to_geo
+from guidance.geodesy import GeoPoint, NedPoint
 from guidance.link import MavMessage
 from guidance.link import mavlink_dialect as m
 
@@ -197,10 +198,13 @@ def home_item(home: GeoPoint) -> MissionItem:
 def waypoint_items(
     points_m: Sequence[tuple[float, float]], origin: GeoPoint
 ) -> tuple[MissionItem, ...]:
-    """NAV_WAYPOINTs at local (north, east) points, at the surface (relative altitude 0)."""
+    """NAV_WAYPOINTs at local (north, east) points, at the surface (relative altitude 0),
+    placed where ArduPilot's own conversion puts those local points
+    (`guidance.ardupilot_location`), as a ground station converting through the EKF origin
+    would have to for the autopilot to fly them there."""
     items = []
     for north, east in points_m:
-        point = ned_to_geo(NedPoint(north, east, 0.0), origin)
+        point = ardupilot_ned_to_geo(NedPoint(north, east, 0.0), origin)
         items.append(
             MissionItem(
                 m.MAV_CMD_NAV_WAYPOINT,

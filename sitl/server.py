@@ -28,7 +28,7 @@ import logging
 import math
 import time
 from collections import Counter, deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import TracebackType
 
 from guidance.geodesy import GeoPoint
@@ -50,6 +50,7 @@ from sitl.missionproto import MissionProtocol, Outgoing
 from sitl.records import JsonLinesWriter, SetpointRecord, TrackSample
 from sitl.streams import StreamSchedule
 from sitl.telemetry import POSE_MESSAGES, MissionStatus, TelemetryBuilder
+from sitl.vehicle import ModelOptions
 
 log = logging.getLogger("sitl")
 
@@ -84,6 +85,17 @@ def _addressed_to(msg: MavMessage, sysid: int, compid: int) -> bool:
     if target_system not in (0, sysid):
         return False
     return getattr(msg, "target_component", 0) in (0, compid)
+
+
+def vehicle_text(config: SitlConfig) -> str:
+    """Which vehicle the stub flies, for its start-up line."""
+    still = replace(config.model, current_n_m_s=0.0, current_e_m_s=0.0)
+    whole = "whole-degree yaw rates" if config.ardusub_yaw_rate else "exact yaw rates"
+    if still == ModelOptions.ardusub():
+        return f"the identified ArduSub vehicle ({whole})"
+    if still.ideal:
+        return f"the ideal vehicle ({whole})"
+    return f"a vehicle with its own dynamics ({whole})"
 
 
 def _report_failure(task: asyncio.Task[None]) -> None:
@@ -220,10 +232,11 @@ class SitlVehicle:
         for task in self._tasks:
             task.add_done_callback(_report_failure)
         log.info(
-            "sysid %d serving %s at speedup %g, %s, mission of %d items%s",
+            "sysid %d serving %s at speedup %g, %s, %s, mission of %d items%s",
             config.sysid,
             ", ".join(self.bound_addresses),
             config.speedup,
+            vehicle_text(config),
             "EKF origin set" if self.autopilot.origin else "no EKF origin",
             self.mission.count - 1,
             ", signing" if key is not None else "",

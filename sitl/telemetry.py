@@ -5,8 +5,10 @@ LOCAL_POSITION_NED, GLOBAL_POSITION_INT), the EKF origin and home, and MISSION_C
 Timestamps are simulation time since boot (the start, or the last `reboot`). Reported
 position and heading carry optional Gaussian noise from a seeded generator; the truth stays
 in the model. LOCAL_POSITION_NED and GLOBAL_POSITION_INT exist only once an EKF origin is
-set, as on ArduSub; GPS_GLOBAL_ORIGIN and HOME_POSITION only once those are set. Pure:
-builds message objects, sends nothing.
+set, as on ArduSub; GPS_GLOBAL_ORIGIN and HOME_POSITION only once those are set. Latitude
+and longitude relate to the local frame as ArduPilot relates them, by its flat scaling
+(`guidance.ardupilot_location`: GLOBAL_POSITION_INT is the origin moved by `offset_e7`, as
+the EKF reports it). Pure: builds message objects, sends nothing.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import math
 import random
 from dataclasses import dataclass
 
-from guidance.geodesy import NedPoint, geo_to_ned, ned_to_geo
+from guidance.ardupilot_location import ardupilot_geo_to_ned, offset_e7, to_e7
 from guidance.link import MavMessage
 from guidance.link import mavlink_dialect as m
 from sitl.ardusub import CAPABILITIES, base_mode, flight_sw_version, system_status
@@ -182,16 +184,18 @@ class TelemetryBuilder:
         if ap.origin is None:
             return None
         north, east = self._reported_position(ap)
-        point = ned_to_geo(NedPoint(north, east, ap.model.down_m), ap.origin)
+        # As ArduPilot's EKF reports its position: the origin moved by Location::offset.
+        lat_e7, lon_e7 = offset_e7(to_e7(ap.origin.lat_deg), to_e7(ap.origin.lon_deg), north, east)
+        alt_m = ap.origin.alt_m - ap.model.down_m
         home_alt_m = ap.home.alt_m if ap.home is not None else ap.origin.alt_m
         vn, ve = ap.model.ground_velocity_m_s
         heading_deg = math.degrees(ap.model.pose.yaw_rad + self._noisy(self.noise.heading_std_rad))
         return m.MAVLink_global_position_int_message(
             _time_boot_ms(self._since_boot_s(ap)),
-            _e7(point.lat_deg),
-            _e7(point.lon_deg),
-            round(point.alt_m * 1000.0),
-            round((point.alt_m - home_alt_m) * 1000.0),
+            lat_e7,
+            lon_e7,
+            round(alt_m * 1000.0),
+            round((alt_m - home_alt_m) * 1000.0),
             round(vn * 100.0),
             round(ve * 100.0),
             round((ap.model.vertical_velocity_m_s if ap.model.active else 0.0) * 100.0),
@@ -211,7 +215,7 @@ class TelemetryBuilder:
     def home(self, ap: Autopilot) -> MavMessage | None:
         if ap.home is None or ap.origin is None:
             return None
-        local = geo_to_ned(ap.home, ap.origin)
+        local = ardupilot_geo_to_ned(ap.home, ap.origin)
         return m.MAVLink_home_position_message(
             _e7(ap.home.lat_deg),
             _e7(ap.home.lon_deg),

@@ -1,4 +1,4 @@
-"""The stub's vehicle: the paper's kinematic model (eq 2) under ArduSub-like targets.
+"""The stub's vehicle: eq 2 of the paper, or an identified ArduSub, under ArduSub-like targets.
 
 State is the pose `eta = [x, y, psi]` (NED, DESIGN.md 1), the velocity through the water
 and the yaw rate. The vehicle follows a horizontal target and a yaw target:
@@ -17,18 +17,43 @@ decoupled from the horizontal motion: `DepthTarget` (drive to a depth at bounded
 hold it) or `VerticalVelocityTarget` (NED vz), with the velocity lag; the vehicle starts at
 the surface holding its depth.
 
-With no lag and a velocity target held over a step the motion is integrated in closed form
-(`guidance.kinematics.propagate` for eq 2), so the result does not depend on how the time
-is cut into steps. Closed loops (position, heading) and the optional first-order lags are
-integrated in sub-steps of at most `max_substep_s`, each exact for its held inputs.
-Velocity targets expire `velocity_timeout_s` after they were set (ArduSub: 3 s), the yaw
-rate does not. Pure: no I/O; time advances only through `advance(dt_s)`.
+How the vehicle answers its targets is `ModelOptions`. Its defaults are the paper's ideal
+vehicle (the targets are flown exactly, at once); `ModelOptions.ardusub()` is the response
+identified on a real ArduSub SITL (docs/vehicle.md, `benchmarks/ardusub_identify.py`), the
+same equations as `guidance.identification`:
+
+- velocity (north-east, where ArduSub closes its loop, on ground velocity): a fast part that
+  reaches `velocity_fast_gain` of the target through a first-order lag `surge_lag_s`, plus a
+  slow part that integrates the ground-velocity error over `velocity_integral_time_s`. A
+  step reaches about 0.6 of itself at once and creeps on; while the vehicle turns under a
+  re-sent body-frame setpoint the slow part lags behind and pushes the vehicle sideways; when
+  the target drops to zero (a zero setpoint, or the timeout) the slow part is left and the
+  vehicle coasts on for metres, as a real ArduSub does;
+- yaw: a heading target moves at the commanded yaw rate; the rate demanded is that rate plus
+  `yaw_heading_gain_1_s` times the heading error; the yaw rate is a fast part,
+  `yaw_fast_gain` of the demand through a first-order lag `yaw_rate_lag_s`, plus a slow part
+  integrating the rate error over `yaw_integral_time_s`; when the rate drops to zero the
+  vehicle runs on and comes back to the heading target;
+- both act on a target `velocity_delay_s` / `yaw_delay_s` after it was set;
+- a position target (the hold) asks `position_gain_1_s` per metre of error, at most
+  `position_speed_m_s`, of the same velocity loop, starting from the vehicle's velocity
+  and changing by at most `position_accel_m_s2`: from 0.38 m/s it overshoots the point by
+  0.29 m and is back within 0.1 m after 3.7 s (a real ArduSub from 0.36 m/s: 0.25 m, 3.4 s).
+
+With the ideal options and a velocity target held over a step the motion is integrated in
+closed form (`guidance.kinematics.propagate` for eq 2), so the result does not depend on how
+the time is cut into steps. Closed loops (position, heading) and the lags are integrated in
+sub-steps of at most `max_substep_s`, each exact for its held inputs. Velocity targets
+expire `velocity_timeout_s` after they were set (ArduSub: 3 s), the yaw rate does not. Pure:
+no I/O; time advances only through `advance(dt_s)`.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
+from typing import Self
 
 from guidance.kinematics import propagate, wrap_angle
 from guidance.types import Pose
@@ -36,16 +61,26 @@ from guidance.types import Pose
 
 @dataclass(frozen=True, slots=True)
 class ModelOptions:
-    """Dynamics of the stub; the defaults are the paper's ideal kinematic vehicle."""
+    """Dynamics of the stub; the defaults are the paper's ideal kinematic vehicle, and
+    `ardusub()` the one identified on a real ArduSub (see the module doc)."""
 
-    surge_lag_s: float = 0.0  # first-order time constant of the horizontal velocity
-    yaw_rate_lag_s: float = 0.0  # first-order time constant of the yaw rate
+    surge_lag_s: float = 0.0  # first-order time constant of the velocity's fast part
+    yaw_rate_lag_s: float = 0.0  # first-order time constant of the yaw rate's fast part
+    velocity_fast_gain: float = 1.0  # share of a velocity target the fast part reaches
+    velocity_integral_time_s: float = 0.0  # slow part's integral time; 0: no slow part
+    velocity_delay_s: float = 0.0  # velocity and depth targets act this long after receipt
+    yaw_fast_gain: float = 1.0  # share of the rate demand the fast part reaches
+    yaw_heading_gain_1_s: float = 0.0  # rate demanded per radian behind the heading target
+    yaw_integral_time_s: float = 0.0  # slow part's integral time; 0: no slow part
+    yaw_delay_s: float = 0.0  # yaw targets act this long after receipt
     max_speed_m_s: float = math.inf  # horizontal speed through the water
     max_yaw_rate_rad_s: float = math.inf
     current_n_m_s: float = 0.0  # ocean current, towards north
     current_e_m_s: float = 0.0  # ocean current, towards east
     position_gain_1_s: float = 1.0  # position controller: speed per metre of error
     position_speed_m_s: float = 0.5  # position controller: top speed (WPNAV_SPEED)
+    position_accel_m_s2: float = math.inf  # position controller: the speed it asks changes
+    # by at most this (from the vehicle's velocity when a position target takes over)
     heading_gain_1_s: float = 2.0  # heading controller: yaw rate per radian of error
     heading_rate_rad_s: float = math.radians(60.0)  # heading controller: default slew
     velocity_timeout_s: float = 3.0  # velocity targets are zeroed after this
@@ -53,6 +88,43 @@ class ModelOptions:
     depth_gain_1_s: float = 1.0  # depth targets: vertical speed per metre of error
     depth_speed_m_s: float = 0.5  # depth targets: top vertical speed
     max_vertical_speed_m_s: float = math.inf  # vertical speed limit
+
+    @classmethod
+    def ardusub(cls) -> Self:
+        """The response of a real ArduSub (4.7-dev SITL, frame vectored) to the service's
+        setpoints, as `benchmarks/ardusub_identify.py` identified it (docs/vehicle.md)."""
+        return cls(**ARDUSUB_IDENTIFIED)
+
+    @property
+    def ideal(self) -> bool:
+        """Targets are flown exactly and at once (eq 2 under held targets)."""
+        return (
+            self.surge_lag_s <= 0.0
+            and self.yaw_rate_lag_s <= 0.0
+            and self.velocity_fast_gain == 1.0
+            and self.yaw_fast_gain == 1.0
+            and self.velocity_integral_time_s <= 0.0
+            and self.yaw_integral_time_s <= 0.0
+            and self.yaw_heading_gain_1_s <= 0.0
+        )
+
+
+ARDUSUB_IDENTIFIED: dict[str, float] = {
+    "velocity_delay_s": 0.022,
+    "velocity_fast_gain": 0.586,
+    "surge_lag_s": 0.005,
+    "velocity_integral_time_s": 13.6,
+    "yaw_delay_s": 0.043,
+    "yaw_heading_gain_1_s": 1.44,
+    "yaw_fast_gain": 0.533,
+    "yaw_rate_lag_s": 0.145,
+    "yaw_integral_time_s": 17.5,
+    "position_gain_1_s": 1.93,
+    "position_speed_m_s": 0.5,
+    "position_accel_m_s2": 0.31,
+}
+"""`ModelOptions.ardusub()`: measured on ArduSub 4.7-dev SITL, frame vectored, at the surface
+(`benchmarks/ardusub_identify.py`; the table and the fit's errors are in docs/vehicle.md)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,9 +225,15 @@ class VehicleModel:
         self.options = options if options is not None else ModelOptions()
         self.time_s = 0.0
         self.pose = pose
-        self.velocity_n_m_s = 0.0  # through the water
+        self.velocity_n_m_s = 0.0  # through the water: the fast part plus the slow part
         self.velocity_e_m_s = 0.0
-        self.yaw_rate_rad_s = 0.0
+        self.slow_n_m_s = 0.0  # the velocity loop's slow (integral) part
+        self.slow_e_m_s = 0.0
+        self.yaw_rate_rad_s = 0.0  # the fast part plus the slow part
+        self.slow_yaw_rate_rad_s = 0.0
+        self.heading_target_rad = pose.yaw_rad
+        self.asked_n_m_s = 0.0  # what the position controller asks (its acceleration limit)
+        self.asked_e_m_s = 0.0
         self.horizontal: HorizontalTarget = PositionTarget(pose.x_m, pose.y_m)
         self.yaw: YawTarget = HOLD_YAW
         self.velocity_expires_s: float | None = None
@@ -163,6 +241,11 @@ class VehicleModel:
         self.down_m = 0.0
         self.vertical_velocity_m_s = 0.0  # positive down
         self.vertical: VerticalTarget = DepthTarget(0.0)
+        # Targets set but not yet acted on (the delays): (when, targets, expiry) and (when, yaw).
+        self._pending_horizontal: deque[tuple[float, HorizontalTarget, VerticalTarget, float]] = (
+            deque()
+        )
+        self._pending_yaw: deque[tuple[float, YawTarget]] = deque()
 
     # -- targets --------------------------------------------------------------------------
 
@@ -173,25 +256,57 @@ class VehicleModel:
         vertical: VerticalTarget | None = None,
     ) -> None:
         """New targets; any velocity in them expires after `velocity_timeout_s`. Without a
-        vertical target the vehicle holds the depth it has."""
+        vertical target the vehicle holds the depth it has. They act after the delays."""
+        opts = self.options
+        resolved = DepthTarget(self.down_m) if vertical is None else vertical
+        expires = self.time_s + opts.velocity_timeout_s
+        if opts.velocity_delay_s > 0.0:
+            self._pending_horizontal.append(
+                (self.time_s + opts.velocity_delay_s, horizontal, resolved, expires)
+            )
+        else:
+            self._act_horizontal(horizontal, resolved, expires)
+        if opts.yaw_delay_s > 0.0:
+            self._pending_yaw.append((self.time_s + opts.yaw_delay_s, yaw))
+        else:
+            self.yaw = yaw
+
+    def _act_horizontal(
+        self, horizontal: HorizontalTarget, vertical: VerticalTarget, expires_s: float
+    ) -> None:
+        if isinstance(horizontal, PositionTarget) and not isinstance(
+            self.horizontal, PositionTarget
+        ):
+            self._start_position_control()
         self.horizontal = horizontal
-        self.yaw = yaw
-        self.vertical = DepthTarget(self.down_m) if vertical is None else vertical
-        self.velocity_expires_s = self.time_s + self.options.velocity_timeout_s
+        self.vertical = vertical
+        self.velocity_expires_s = expires_s
 
     def hold(self) -> None:
-        """Hold the current position and heading (what GUIDED starts with)."""
+        """Hold the current position and heading (what GUIDED starts with), at once."""
+        self._pending_horizontal.clear()
+        self._pending_yaw.clear()
+        if not isinstance(self.horizontal, PositionTarget):
+            self._start_position_control()
         self.horizontal = PositionTarget(self.pose.x_m, self.pose.y_m)
         self.yaw = HOLD_YAW
+        self.heading_target_rad = self.pose.yaw_rad
         self.vertical = DepthTarget(self.down_m)
         self.velocity_expires_s = None
+
+    def _start_position_control(self) -> None:
+        """The position controller takes over from where the vehicle is going."""
+        self.asked_n_m_s, self.asked_e_m_s = self.ground_velocity_m_s
 
     def set_active(self, active: bool) -> None:
         """An inactive vehicle (disarmed, or not in GUIDED) does not move at all."""
         self.active = active
         if not active:
             self.velocity_n_m_s = self.velocity_e_m_s = self.yaw_rate_rad_s = 0.0
+            self.slow_n_m_s = self.slow_e_m_s = self.slow_yaw_rate_rad_s = 0.0
+            self.asked_n_m_s = self.asked_e_m_s = 0.0
             self.vertical_velocity_m_s = 0.0
+            self.heading_target_rad = self.pose.yaw_rad
 
     @property
     def ground_velocity_m_s(self) -> tuple[float, float]:
@@ -212,21 +327,41 @@ class VehicleModel:
     # -- time -----------------------------------------------------------------------------
 
     def advance(self, dt_s: float) -> None:
-        """Advance the model by `dt_s` seconds, expiring velocity targets on time."""
+        """Advance the model by `dt_s` seconds, acting on delayed targets and expiring
+        velocity targets on time."""
         if not dt_s >= 0.0 or math.isinf(dt_s):
             raise ValueError(f"dt_s must be finite and >= 0, got {dt_s}")
         end_s = self.time_s + dt_s
         while True:
             stop_s = end_s
-            expires = self.velocity_expires_s
-            if expires is not None and expires <= end_s:
-                stop_s = max(self.time_s, expires)
+            for event_s in self._next_events():
+                if event_s <= stop_s:
+                    stop_s = max(self.time_s, event_s)
             self._advance_span(stop_s - self.time_s)
             self.time_s = stop_s
-            if expires is not None and stop_s >= expires:
-                self._expire_velocity()
+            self._act_on_events()
             if stop_s >= end_s:
                 return
+
+    def _next_events(self) -> list[float]:
+        events = []
+        if self.velocity_expires_s is not None:
+            events.append(self.velocity_expires_s)
+        if self._pending_horizontal:
+            events.append(self._pending_horizontal[0][0])
+        if self._pending_yaw:
+            events.append(self._pending_yaw[0][0])
+        return events
+
+    def _act_on_events(self) -> None:
+        now = self.time_s
+        while self._pending_horizontal and self._pending_horizontal[0][0] <= now:
+            _, horizontal, vertical, expires = self._pending_horizontal.popleft()
+            self._act_horizontal(horizontal, vertical, expires)
+        while self._pending_yaw and self._pending_yaw[0][0] <= now:
+            self.yaw = self._pending_yaw.popleft()[1]
+        if self.velocity_expires_s is not None and now >= self.velocity_expires_s:
+            self._expire_velocity()
 
     def _expire_velocity(self) -> None:
         target = self.horizontal
@@ -248,7 +383,7 @@ class VehicleModel:
         closed_loop = isinstance(self.horizontal, PositionTarget) or isinstance(
             self.yaw, HeadingTarget
         )
-        if not closed_loop and opts.surge_lag_s <= 0.0 and opts.yaw_rate_lag_s <= 0.0:
+        if not closed_loop and opts.ideal:
             self._exact_step(dt_s)
             return
         steps = max(1, math.ceil(dt_s / opts.max_substep_s))
@@ -322,8 +457,9 @@ class VehicleModel:
             vn, ve = _body_to_ne(forward, right, self.pose.yaw_rad)
         self.velocity_n_m_s, self.velocity_e_m_s, self.yaw_rate_rad_s = vn, ve, rate
 
-    def _velocity_demand(self) -> tuple[float, float]:
-        """The north-east velocity through the water the vehicle is asked for now."""
+    def _velocity_demand(self, dt_s: float) -> tuple[float, float]:
+        """The north-east velocity through the water the vehicle is asked for over the next
+        `dt_s`."""
         opts = self.options
         target = self.horizontal
         if isinstance(target, VelocityTarget):
@@ -331,38 +467,77 @@ class VehicleModel:
         elif isinstance(target, BodyVelocityTarget):
             vn, ve = _body_to_ne(target.forward_m_s, target.right_m_s, self.pose.yaw_rad)
         else:
-            # P law on the position error with the target's own velocity fed forward and
-            # the current cancelled, as an integrating position controller settles to.
-            vn, ve = _clamp_norm(
-                target.north_m_s
-                + opts.position_gain_1_s * (target.north_m - self.pose.x_m)
-                - opts.current_n_m_s,
-                target.east_m_s
-                + opts.position_gain_1_s * (target.east_m - self.pose.y_m)
-                - opts.current_e_m_s,
+            # P law on the position error with the target's own velocity fed forward, its
+            # changes limited, and the current cancelled, as an integrating position
+            # controller settles to.
+            want_n, want_e = _clamp_norm(
+                target.north_m_s + opts.position_gain_1_s * (target.north_m - self.pose.x_m),
+                target.east_m_s + opts.position_gain_1_s * (target.east_m - self.pose.y_m),
                 opts.position_speed_m_s,
             )
+            if math.isinf(opts.position_accel_m_s2):
+                self.asked_n_m_s, self.asked_e_m_s = want_n, want_e
+            else:
+                change_n, change_e = _clamp_norm(
+                    want_n - self.asked_n_m_s,
+                    want_e - self.asked_e_m_s,
+                    opts.position_accel_m_s2 * dt_s,
+                )
+                self.asked_n_m_s += change_n
+                self.asked_e_m_s += change_e
+            vn = self.asked_n_m_s - opts.current_n_m_s
+            ve = self.asked_e_m_s - opts.current_e_m_s
         return _clamp_norm(vn, ve, opts.max_speed_m_s)
 
-    def _rate_demand(self) -> float:
+    def _rate_demand(self, dt_s: float) -> float:
+        """The yaw rate the vehicle is asked for over the next `dt_s`: a heading target's
+        law, or the commanded rate plus the pull of the heading target (which moves on at
+        the commanded rate)."""
+        opts = self.options
         yaw = self.yaw
-        if isinstance(yaw, YawRateTarget):
-            rate = yaw.rate_rad_s
-        else:
+        if isinstance(yaw, HeadingTarget):
             error = wrap_angle(yaw.yaw_rad - self.pose.yaw_rad)
-            rate = _clamp(self.options.heading_gain_1_s * error, yaw.rate_rad_s)
-        return self._limited_rate(rate)
+            self.heading_target_rad = self.pose.yaw_rad
+            return self._limited_rate(_clamp(opts.heading_gain_1_s * error, yaw.rate_rad_s))
+        rate = self._limited_rate(yaw.rate_rad_s)
+        self.heading_target_rad = wrap_angle(self.heading_target_rad + rate * dt_s)
+        if opts.yaw_heading_gain_1_s <= 0.0:
+            return rate
+        behind = wrap_angle(self.heading_target_rad - self.pose.yaw_rad)
+        return self._limited_rate(rate + opts.yaw_heading_gain_1_s * behind)
 
     def _substep(self, dt_s: float) -> None:
-        """One short step with the demands held and the lags integrated exactly."""
+        """One short step with the demands held: the fast parts integrated exactly, the
+        slow parts with the mean error over the step."""
         opts = self.options
-        demand_n, demand_e = self._velocity_demand()
-        demand_rate = self._rate_demand()
-        self.velocity_n_m_s, mean_n = _lagged(self.velocity_n_m_s, demand_n, opts.surge_lag_s, dt_s)
-        self.velocity_e_m_s, mean_e = _lagged(self.velocity_e_m_s, demand_e, opts.surge_lag_s, dt_s)
-        self.yaw_rate_rad_s, mean_rate = _lagged(
-            self.yaw_rate_rad_s, demand_rate, opts.yaw_rate_lag_s, dt_s
+        demand_n, demand_e = self._velocity_demand(dt_s)
+        demand_rate = self._rate_demand(dt_s)
+        gain = opts.velocity_fast_gain
+        fast_n, mean_n = _lagged(
+            self.velocity_n_m_s - self.slow_n_m_s, gain * demand_n, opts.surge_lag_s, dt_s
         )
+        fast_e, mean_e = _lagged(
+            self.velocity_e_m_s - self.slow_e_m_s, gain * demand_e, opts.surge_lag_s, dt_s
+        )
+        fast_rate, mean_rate = _lagged(
+            self.yaw_rate_rad_s - self.slow_yaw_rate_rad_s,
+            opts.yaw_fast_gain * demand_rate,
+            opts.yaw_rate_lag_s,
+            dt_s,
+        )
+        mean_n += self.slow_n_m_s
+        mean_e += self.slow_e_m_s
+        mean_rate += self.slow_yaw_rate_rad_s
+        if opts.velocity_integral_time_s > 0.0:
+            # The loop is closed on ground velocity: the slow part cancels a current too.
+            share = dt_s / (opts.velocity_integral_time_s + 0.5 * dt_s)
+            self.slow_n_m_s += share * (demand_n - mean_n - opts.current_n_m_s)
+            self.slow_e_m_s += share * (demand_e - mean_e - opts.current_e_m_s)
+        if opts.yaw_integral_time_s > 0.0:
+            self.slow_yaw_rate_rad_s += dt_s * (demand_rate - mean_rate) / opts.yaw_integral_time_s
+        self.velocity_n_m_s = fast_n + self.slow_n_m_s
+        self.velocity_e_m_s = fast_e + self.slow_e_m_s
+        self.yaw_rate_rad_s = fast_rate + self.slow_yaw_rate_rad_s
         self.pose = Pose(
             self.pose.x_m + (mean_n + opts.current_n_m_s) * dt_s,
             self.pose.y_m + (mean_e + opts.current_e_m_s) * dt_s,

@@ -9,6 +9,7 @@ import json
 import signal
 import sys
 import time
+import tomllib
 from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -24,6 +25,10 @@ from guidance.mission_protocol import MissionClient
 from guidance.sitl_process import SitlProcess
 
 SPEEDUP = 4.0
+HOLD_SETTLE_S = 6.0
+"""Simulated seconds the stub's default vehicle (the identified ArduSub) takes to come back
+within 0.1 m of a hold point from mission speed (a real ArduSub from 0.35 m/s: 3.4 s after a
+0.25 m overshoot; docs/vehicle.md)."""
 MANUAL, GUIDED = 19, 4
 
 
@@ -186,8 +191,37 @@ def service_config(tmp_path: Path, port: int, extra: str = "") -> Path:
     if "[telemetry]\n" not in extra:
         extra += "[telemetry]\nenabled = false\n"
     path = tmp_path / "guidance.toml"
-    path.write_text(extra)
+    path.write_text(surge_and_yaw_rate(extra))
     return path
+
+
+def toml_text(data: dict[str, Any]) -> str:
+    """TOML for a configuration's tables (one level of sub-tables, plain values)."""
+    lines: list[str] = []
+
+    def table(name: str, values: dict[str, Any]) -> None:
+        lines.append(f"[{name}]")
+        lines.extend(f"{k} = {json.dumps(v)}" for k, v in values.items() if not isinstance(v, dict))
+        for key, value in values.items():
+            if isinstance(value, dict):
+                table(f"{name}.{key}", value)
+
+    for name, values in data.items():
+        table(name, values)
+    return "\n".join(lines) + "\n"
+
+
+def surge_and_yaw_rate(toml: str) -> str:
+    """`toml` flying the paper's controller with surge and yaw-rate setpoints (type_mask
+    1479) unless it chooses a controller: the stub flights were written for those setpoints
+    and judge the service by them (the default's moving position targets are flown in
+    tests/test_default_e2e.py and on the real ArduSub)."""
+    data = tomllib.loads(toml)
+    controller = data.setdefault("controller", {})
+    controller.setdefault("name", "bio")
+    if controller["name"] == "extended":
+        controller.setdefault("extended", {}).setdefault("fully_actuated", False)
+    return toml_text(data)
 
 
 @contextlib.asynccontextmanager

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from e2e_support import SPEEDUP, Flight, Pilot, ServiceProcess
+from e2e_support import SPEEDUP, Flight, Pilot, ServiceProcess, surge_and_yaw_rate
 from ports import free_udp_port
 
 from guidance.link import open_link
@@ -105,7 +105,8 @@ def write_service_config(
         else f'enabled = true\nlisten = ["tcp/127.0.0.1:{telemetry_port}"]'
     )
     path = tmp_path / name
-    path.write_text(f'[autopilot]\nlink = "{link}"\n{autopilot}\n[telemetry]\n{telemetry}\n{extra}')
+    text = f'[autopilot]\nlink = "{link}"\n{autopilot}\n[telemetry]\n{telemetry}\n{extra}'
+    path.write_text(surge_and_yaw_rate(text))
     return path
 
 

@@ -15,6 +15,7 @@ from typing import Any
 from guidance.link import Link, open_link, parse_link_url
 from guidance.link import mavlink_dialect as m
 from sitl import SitlConfig, SitlVehicle
+from sitl.vehicle import ModelOptions
 
 TIMEOUT_S = 10.0  # generous: other test suites share the two cores
 GCS = (255, 190)
@@ -22,9 +23,18 @@ LOOPBACK_LINKS = ("udpin:127.0.0.1:0", "tcpin:127.0.0.1:0")
 
 
 def stub_config(**changes: Any) -> SitlConfig:
-    """A stub configuration on free loopback ports (UDP first, then TCP)."""
+    """A stub configuration on free loopback ports (UDP first, then TCP); the stub's default
+    vehicle (the ArduSub identified on a real SITL) unless `changes` say otherwise."""
     changes.setdefault("links", LOOPBACK_LINKS)
     return SitlConfig(**changes)
+
+
+def ideal_config(**changes: Any) -> SitlConfig:
+    """`stub_config` with the ideal vehicle: the paper's eq 2 flown exactly, rates as sent
+    (for tests whose point is exact kinematics)."""
+    changes.setdefault("model", ModelOptions())
+    changes.setdefault("ardusub_yaw_rate", False)
+    return stub_config(**changes)
 
 
 def client_url(served_url: str) -> str:

@@ -4,11 +4,12 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from guidance.config import load_config
+from guidance.config import SERVICE_OPTIONS, load_config
 from guidance.configfile import ConfigError
 from guidance.controllers import PRESETS
 from guidance.extended import DEFAULT_OPTIONS
@@ -25,7 +26,9 @@ def test_extended_flies_its_own_preset_unless_one_is_named(tmp_path: Path) -> No
     config = load_config(write(tmp_path, '[controller]\nname = "extended"\n'))
     assert (config.controller.name, config.controller.preset) == ("extended", "extended")
     assert config.controller.gains == PRESETS["extended"]
-    assert config.controller.extended == DEFAULT_OPTIONS
+    # The service's own default is the fully actuated form (ArduSub's vectored frames).
+    assert config.controller.extended == SERVICE_OPTIONS
+    assert replace(DEFAULT_OPTIONS, fully_actuated=True) == SERVICE_OPTIONS
     named = load_config(write(tmp_path, '[controller]\nname = "extended"\npreset = "table2"\n'))
     assert named.controller.gains == PRESETS["table2"]
     paper = load_config(write(tmp_path, '[controller]\nname = "bio"\n'))

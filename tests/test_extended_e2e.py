@@ -1,6 +1,8 @@
 """The extended controller selected in the service's configuration and flown end to end: the
-SITL stub and the service as separate processes over real UDP on loopback, with the stub's
-current and lags on, judged from the stub's own logs (true track, every setpoint received)."""
+SITL stub and the service as separate processes over real UDP on loopback, on the stub's
+default vehicle (the response identified on a real ArduSub: lags, the velocity loop's slow
+part, whole-degree yaw rates) with a current, judged from the stub's own logs (true track,
+every setpoint received)."""
 
 from __future__ import annotations
 
@@ -22,7 +24,6 @@ from guidance.scenario import load_scenario
 VELOCITY_MASK, HOLD_MASK = 1479, 1472
 FLOAT32_ROUNDING = 1.0 + 2.0**-23
 CURRENT_M_S = 0.2
-LAG_S = 0.2
 YAW_RATE_LIMIT_RAD_S = 1.0
 SERVICE_TOML = f"""
 [autopilot]
@@ -31,6 +32,10 @@ pose_rate_hz = 20.0
 name = "extended"
 [limits]
 yaw_rate_max_deg_s = {math.degrees(YAW_RATE_LIMIT_RAD_S)}
+[mission]
+# Surge and yaw rate only in a 0.2 m/s cross current: the vehicle reaches the last waypoint
+# still crabbing, faster than the default done speed (0.1 m/s).
+done_speed_m_s = 0.3
 """
 
 
@@ -50,14 +55,7 @@ def _changed(a: dict[str, Any], b: dict[str, Any]) -> bool:
 async def fly_extended_in_a_current(tmp_path: Path) -> tuple[Flight, list[dict[str, Any]]]:
     scenario = load_scenario("polyline")
     across_deg = math.degrees(scenario.reference_path().leg_heading_rad(0)) + 90.0
-    stub_args = [
-        "--current",
-        f"{CURRENT_M_S},{across_deg}",
-        "--surge-lag",
-        str(LAG_S),
-        "--yaw-rate-lag",
-        str(LAG_S),
-    ]
+    stub_args = ["--current", f"{CURRENT_M_S},{across_deg}"]
     async with flight(tmp_path, "polyline", SERVICE_TOML, stub_args) as f:
         await f.service.wait_log("-> ready")
         await f.pilot.engage()
@@ -85,9 +83,9 @@ async def test_extended_controller_tracks_and_holds_in_a_current_with_lag(tmp_pa
         if t0 + 5.0 <= s["t_s"] <= t0 + path.duration_s
     ]
     rms = math.sqrt(sum(d * d for d in window) / len(window))
-    print(f"extended in a {CURRENT_M_S} m/s cross current, lag {LAG_S} s: RMS {rms:.3f} m")
+    print(f"extended in a {CURRENT_M_S} m/s cross current: RMS {rms:.3f} m")
     assert len(window) > 100
-    assert rms <= 0.10
+    assert rms <= 0.13  # the identified vehicle: 0.11 m (the ideal one with 0.2 s lags: 0.04)
     # Commands: within the limits, and the chattering criterion per control tick.
     assert max(abs(r["yaw_rate"]) for r in flown) <= YAW_RATE_LIMIT_RAD_S * FLOAT32_ROUNDING
     ticks = [flown[0]]
@@ -101,14 +99,16 @@ async def test_extended_controller_tracks_and_holds_in_a_current_with_lag(tmp_pa
     print(f"engagement: {ticks[0]['yaw_rate']:.3f} then {ticks[1]['yaw_rate']:.3f} rad/s")
     assert abs(ticks[0]["yaw_rate"]) < 0.05
     assert steps[0] <= DEFAULT_OPTIONS.yaw_accel_max_rad_s2 * 0.1
-    # The end: the hold setpoint keeps the vehicle at the last waypoint against the current.
+    # The end: the hold setpoint keeps the vehicle at the last waypoint against the current,
+    # once the hold has taken it back from its overshoot (a real ArduSub's hold from 0.35 m/s:
+    # 0.25 m over, within 0.1 m after 3.4 s; docs/vehicle.md).
     hold = next(r for r in records if r["type_mask"] == HOLD_MASK)
     last = scenario.waypoints_m[-1]
-    held = [s for s in track if s["t_s"] >= hold["t_s"] + 2.0]
+    held = [s for s in track if s["t_s"] >= hold["t_s"] + 5.0]
     drift = max(math.hypot(s["x_m"] - last[0], s["y_m"] - last[1]) for s in held)
     print(f"hold in the current: {held[-1]['t_s'] - held[0]['t_s']:.1f} s, within {drift:.3f} m")
     assert held[-1]["t_s"] - held[0]["t_s"] >= 5.0
-    assert drift <= 0.10
+    assert drift <= 0.13  # the identified vehicle: 0.12 m, its slow part cancelling the current
 
 
 async def test_whole_degree_yaw_rates_against_ardusubs_truncation(tmp_path: Path) -> None:

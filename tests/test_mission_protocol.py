@@ -15,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import math
 import random
 import struct
 from collections.abc import AsyncIterator, Callable
@@ -26,8 +27,7 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.plugins.mission_raw import MissionItem as MavsdkItem
 from sitl_helpers import client_url, stub_config
 
-from guidance.ardupilot_location import ardupilot_geo_to_ned
-from guidance.geodesy import GeoPoint, NedPoint, ned_to_geo
+from guidance.geodesy import GeoPoint
 from guidance.link import Link, LinkClosedError, mavlink_dialect, memory_link_pair, open_link
 from guidance.mission import (
     MissionError,
@@ -606,15 +606,11 @@ async def test_the_stubs_preloaded_polyline_downloads_and_converts() -> None:
         finally:
             link.close()
     mission = mission_from_items(items, scenario.origin, max_range_m=100.0, min_waypoints=2)
-    # The stub places its preloaded waypoints in the exact WGS-84 plane (`sitl.mission.
-    # waypoint_items`); the service reads them in ArduPilot's frame, where the same items
-    # lie 0.3 % of their distance away at this latitude (2 cm at 7 m).
-    origin = scenario.origin
-    wanted = [
-        ardupilot_geo_to_ned(ned_to_geo(NedPoint(north, east), origin), origin)
-        for north, east in scenario.waypoints_m
-    ]
-    assert_near(mission.waypoints_m, [(p.north_m, p.east_m) for p in wanted])
+    # The stub places its preloaded waypoints with ArduPilot's conversion and the service
+    # reads them with it: the scenario's points, to the wire's 1e-7 degree (0.6 cm).
+    assert len(mission.waypoints_m) == len(scenario.waypoints_m)
+    for got, want in zip(mission.waypoints_m, scenario.waypoints_m, strict=True):
+        assert math.dist(got, want) < 0.01
     assert mission.item_count == 5 and mission.skipped == ()
 
 

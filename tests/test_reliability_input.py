@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from e2e_support import HOLD_SETTLE_S, SPEEDUP
 from fault_support import (
     FaultFlight,
     assert_commands_safe,
@@ -36,7 +37,7 @@ from guidance.scenario import load_scenario
 from guidance.telemetry_client import TelemetrySubscription
 from sitl.faultproxy import DOWNLINK
 
-TABLE2 = '[controller]\npreset = "table2"\n'
+TABLE2 = '[controller]\nname = "bio"\npreset = "table2"\n'
 ENGAGED_GAP_S = 0.2  # setpoints stream at >= 20 Hz while engaged: a longer pause is a stop
 
 
@@ -259,6 +260,7 @@ async def test_odd_missions_are_flown(request: pytest.FixtureRequest, tmp_path: 
         await f.service.wait_log("new mission: 3 waypoints")
         merged = f.service.log_has("same position as seq")
         await wait_done(f, 1)
+        await asyncio.sleep(HOLD_SETTLE_S / SPEEDUP)  # the hold brings it to the last waypoint
         end_1 = f.track()[-1]
         await f.pilot.upload(mission_items_from_local(single, origin))
         await f.service.wait_log("new mission: 1 waypoints")
@@ -266,7 +268,7 @@ async def test_odd_missions_are_flown(request: pytest.FixtureRequest, tmp_path: 
         done_2 = f.track()[-1]
         how_2 = [line for _, line in f.service.lines if "mission done" in line][-1]
         settled = "within tolerance" if "within tolerance" in how_2 else "after done_timeout_s"
-        await asyncio.sleep(1.0)  # the hold at the last waypoint
+        await asyncio.sleep(HOLD_SETTLE_S / SPEEDUP)  # the hold at the last waypoint
         end_2 = f.track()[-1]
         uploaded_at = time.time()
         await f.pilot.upload(mission_items_from_local(long, origin))

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from e2e_support import MANUAL
+from e2e_support import HOLD_SETTLE_S, MANUAL, SPEEDUP
 from fault_support import (
     LOG_SLACK_S,
     assert_commands_safe,
@@ -169,7 +169,7 @@ async def test_mission_replaced_mid_run(request: pytest.FixtureRequest, tmp_path
         await f.pilot.upload(mission_items_from_local(new_waypoints, scenario.origin))
         replaced_at = await f.service.wait_log("new mission: 3 waypoints")
         await f.service.wait_log("mission done", timeout_s=120.0)
-        await asyncio.sleep(0.5)
+        await asyncio.sleep(HOLD_SETTLE_S / SPEEDUP)  # the hold brings it to the last waypoint
         records, final = f.setpoints(), f.track()[-1]
     switch = [
         r for r in records if uploaded_at <= r["wall_s"] <= replaced_at + 0.5 and is_velocity(r)

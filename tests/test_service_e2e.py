@@ -28,6 +28,7 @@ from guidance.scenario import load_scenario
 from guidance.simulate import simulate
 from guidance.sitl_process import SitlProcess
 
+IDEAL = ["--vehicle", "ideal"]  # eq 2 flown exactly: the paper's continuous-time reference
 LIMIT_SURGE_M_S = 1.0
 LIMIT_YAW_RATE_RAD_S = math.radians(60.0)
 SETPOINT_PERIOD_S = 1.0 / 20.0
@@ -70,7 +71,9 @@ async def wait_for(condition: Any, timeout_s: float, what: str) -> None:
 async def test_paper_scenario_flown_through_mavlink(tmp_path: Path, scenario: str) -> None:
     waypoints = load_scenario(scenario).waypoints_m
     preset = "table1" if scenario == "polyline" else "table2"
-    async with flight(tmp_path, scenario, f'[controller]\npreset = "{preset}"\n') as f:
+    # Judged against the controller's own run on eq 2, so flown on the ideal vehicle.
+    toml = f'[controller]\nname = "bio"\npreset = "{preset}"\n'
+    async with flight(tmp_path, scenario, toml, stub_args=IDEAL) as f:
         await engage_and_wait_tracking(f)
         await f.service.wait_log("mission done", timeout_s=120.0)
         await wait_for(lambda: any(r["type_mask"] == HOLD_MASK for r in f.setpoints()), 10, "hold")
@@ -138,8 +141,8 @@ def continuous_time_rates(scenario_name: str, controller: str = "bio") -> tuple[
 
 
 async def test_plain_smc_jumps_where_bio_does_not(tmp_path: Path) -> None:
-    """The contrast that makes the smoothness assertion above meaningful."""
-    async with flight(tmp_path, "polyline", '[controller]\nname = "smc"\n') as f:
+    """The contrast that makes the smoothness assertion above meaningful (the same vehicle)."""
+    async with flight(tmp_path, "polyline", '[controller]\nname = "smc"\n', IDEAL) as f:
         await engage_and_wait_tracking(f)
         await f.service.wait_log("mission done", timeout_s=120.0)
         flown = velocity_setpoints(f.setpoints())
@@ -301,8 +304,12 @@ async def test_reconnects_over_tcp_after_the_autopilot_goes_away(tmp_path: Path)
 
 
 async def mission_duration_s(tmp_path: Path, start: str) -> float:
-    """Vehicle (simulation) time from the first velocity setpoint to the first hold."""
-    async with flight(tmp_path, service_toml=f'[controller]\nstart = "{start}"\n') as f:
+    """Vehicle (simulation) time from the first velocity setpoint to the first hold, on the
+    ideal vehicle: on the identified ArduSub the shipped controller overshoots the last
+    waypoint and circles it for tens of seconds, as on a real ArduSub (docs/vehicle.md), so
+    the mission's time would measure that, not the reference's timing rule."""
+    toml = f'[controller]\nname = "bio"\nstart = "{start}"\n'
+    async with flight(tmp_path, service_toml=toml, stub_args=IDEAL) as f:
         await engage_and_wait_tracking(f)
         await f.service.wait_log("mission done", timeout_s=120.0)
         await wait_for(lambda: any(r["type_mask"] == HOLD_MASK for r in f.setpoints()), 10, "hold")

@@ -8,7 +8,7 @@ import itertools
 import math
 
 import pytest
-from sitl_helpers import guided_and_armed, running, stub_config
+from sitl_helpers import guided_and_armed, ideal_config, running
 
 from guidance.geodesy import GeoPoint
 from guidance.link import mavlink_dialect as m
@@ -94,7 +94,7 @@ def test_small_yaw_rate_corrections_vanish_with_ardusub_yaw_rate_handling() -> N
 
 async def fly_scripted(speedup: float) -> tuple[list[TrackSample], list[SetpointRecord]]:
     """Setpoints sent at fixed simulation times; the true track and the setpoints received."""
-    async with running(stub_config(speedup=speedup, track_rate_hz=10.0)) as (sim, gcs):
+    async with running(ideal_config(speedup=speedup, track_rate_hz=10.0)) as (sim, gcs):
         await guided_and_armed(gcs)
         start_s = sim.clock.now_s()
         script = [(0.0, 0.5, 0.4), (1.5, 0.3, -0.5), (3.0, 0.4, 0.0)]

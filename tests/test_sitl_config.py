@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from guidance.configfile import ConfigError
 from sitl.cli import build_parser, config_from_args
 from sitl.config import DEFAULT_SITL_CONFIG, SitlConfig, load_config, shifted_links
+from sitl.vehicle import ModelOptions
 
 
 def test_the_shipped_file_spells_out_the_built_in_defaults() -> None:
@@ -119,3 +121,45 @@ def test_bad_flags_are_refused_by_the_parser(argv: list[str]) -> None:
     with pytest.raises(SystemExit) as caught:
         build_parser().parse_args(argv)
     assert caught.value.code == 2
+
+
+def test_the_default_vehicle_is_the_identified_ardusub_and_ideal_is_one_key_away(
+    tmp_path: Path,
+) -> None:
+    default = SitlConfig()
+    assert default.model == ModelOptions.ardusub() and default.ardusub_yaw_rate
+    ideal = load_config(write(tmp_path, '[vehicle]\nmodel = "ideal"\n'))
+    assert ideal.model == ModelOptions() and not ideal.ardusub_yaw_rate
+    # A [model] key set in the file wins over the vehicle's value; the rest are the vehicle's.
+    tuned = load_config(
+        write(tmp_path, '[vehicle]\nmodel = "ideal"\n[model]\nyaw_rate_lag_s = 0.2\n')
+    )
+    assert tuned.model == replace(ModelOptions(), yaw_rate_lag_s=0.2)
+    lagless = load_config(write(tmp_path, "[model]\nsurge_lag_s = 0\nardusub_yaw_rate = false\n"))
+    assert lagless.model == replace(ModelOptions.ardusub(), surge_lag_s=0.0)
+    assert not lagless.ardusub_yaw_rate
+
+
+def test_the_vehicle_flag_replaces_the_files_vehicle(tmp_path: Path) -> None:
+    ideal = config_from_args(build_parser().parse_args(["--vehicle", "ideal"]))
+    assert ideal.model == ModelOptions() and not ideal.ardusub_yaw_rate
+    path = write(tmp_path, '[vehicle]\nmodel = "ideal"\n[model]\nsurge_lag_s = 0.1\n')
+    ardusub = config_from_args(
+        build_parser().parse_args(["--config", str(path), "--vehicle", "ardusub"])
+    )
+    assert ardusub.model == replace(ModelOptions.ardusub(), surge_lag_s=0.1)
+    assert ardusub.ardusub_yaw_rate
+    exact = config_from_args(build_parser().parse_args(["--no-ardusub-yaw-rate"]))
+    assert exact.model == ModelOptions.ardusub() and not exact.ardusub_yaw_rate
+    lagged = config_from_args(
+        build_parser().parse_args(["--vehicle", "ideal", "--yaw-rate-lag", "0.2"])
+    )
+    assert lagged.model == replace(ModelOptions(), yaw_rate_lag_s=0.2)
+
+
+def test_an_unknown_vehicle_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError) as caught:
+        load_config(write(tmp_path, '[vehicle]\nmodel = "bluerov"\n'))
+    assert caught.value.key == "vehicle.model" and "must be one of" in caught.value.problem
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--vehicle", "bluerov"])

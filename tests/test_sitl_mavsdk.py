@@ -17,7 +17,7 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mavlink_direct import MavlinkMessage
 from mavsdk.plugins.mission_raw import MissionItem
-from sitl_helpers import TIMEOUT_S, stub_config
+from sitl_helpers import TIMEOUT_S, ideal_config
 
 from guidance.geodesy import GeoPoint, geo_to_ned
 from guidance.kinematics import propagate
@@ -65,7 +65,7 @@ def fields_of(item: MissionItem) -> tuple[Any, ...]:
 
 
 async def test_mavsdk_ground_station_flies_the_stub() -> None:
-    config = stub_config(links=("udpin:127.0.0.1:0",), start=START, origin=ORIGIN, speedup=2.0)
+    config = ideal_config(links=("udpin:127.0.0.1:0",), start=START, origin=ORIGIN, speedup=2.0)
     async with SitlVehicle(config) as sim:
         port = sim.bound_addresses[0].rsplit(":", 1)[1]
         mavsdk_config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)

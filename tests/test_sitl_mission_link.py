@@ -11,7 +11,8 @@ from typing import Any
 import pytest
 from sitl_helpers import GCS, TIMEOUT_S, Client, running, stub_config
 
-from guidance.geodesy import NedPoint, ned_to_geo
+from guidance.ardupilot_location import ardupilot_geo_to_ned
+from guidance.geodesy import GeoPoint, NedPoint, ned_to_geo
 from guidance.link import mavlink_dialect as m
 from guidance.link import memory_link_pair
 from guidance.scenario import load_scenario
@@ -65,8 +66,9 @@ async def test_scenario_mission_is_preloaded_and_replaced_by_an_upload_over_udp(
         items = await download(gcs)
         assert len(items) == 5
         for got, (north, east) in zip(items[1:], scenario.waypoints_m, strict=True):
-            point = ned_to_geo(NedPoint(north, east), scenario.origin)
-            assert (got.x, got.y) == (round(point.lat_deg * 1e7), round(point.lon_deg * 1e7))
+            # Placed by ArduPilot's conversion: read back with it, within half a 1e-7 degree.
+            back = ardupilot_geo_to_ned(GeoPoint(got.x * 1e-7, got.y * 1e-7), scenario.origin)
+            assert abs(back.north_m - north) < 0.006 and abs(back.east_m - east) < 0.006
             assert (got.frame, got.command) == (3, 16)
         assert sim.state.pose.x_m == pytest.approx(0.5)  # the scenario's start pose
 

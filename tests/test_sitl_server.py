@@ -12,6 +12,7 @@ from sitl_helpers import (
     Client,
     angle_diff,
     guided_and_armed,
+    ideal_config,
     running,
     sim_sleep,
     stub_config,
@@ -184,7 +185,7 @@ async def test_setpoints_are_accepted_only_in_guided_and_in_the_listed_frames() 
 
 
 async def test_body_velocity_is_rotated_once_at_receipt() -> None:
-    config = stub_config(speedup=4.0, start=Pose(0.0, 0.0, math.radians(90)))
+    config = ideal_config(speedup=4.0, start=Pose(0.0, 0.0, math.radians(90)))
     async with running(config) as (sim, gcs):
         await guided_and_armed(gcs)
         gcs.setpoint(BODY_NED, SURGE_YAW_RATE, vx=0.5, yaw_rate=0.5)
@@ -199,7 +200,7 @@ async def test_body_velocity_is_rotated_once_at_receipt() -> None:
 
 
 async def test_velocity_stops_three_seconds_after_the_last_setpoint_but_the_turn_goes_on() -> None:
-    async with running(stub_config(speedup=5.0)) as (sim, gcs):
+    async with running(ideal_config(speedup=5.0)) as (sim, gcs):
         await guided_and_armed(gcs)
         assert await gcs.stream(m.MAVLINK_MSG_ID_ATTITUDE, 10) == m.MAV_RESULT_ACCEPTED
         gcs.setpoint(m.MAV_FRAME_LOCAL_NED, SURGE_YAW_RATE, vx=0.5, yaw_rate=0.2)
@@ -232,7 +233,7 @@ async def test_a_disarmed_or_non_guided_vehicle_stays_put() -> None:
 
 
 async def test_a_position_target_is_reached_and_held() -> None:
-    async with running(stub_config(speedup=10.0)) as (sim, gcs):
+    async with running(ideal_config(speedup=10.0)) as (sim, gcs):
         await guided_and_armed(gcs)
         for _ in range(40):  # re-sent as the service does, through the 3 s timeout
             gcs.setpoint(m.MAV_FRAME_LOCAL_NED, HOLD, x=2.0, y=-1.0)
@@ -247,7 +248,7 @@ async def test_a_position_target_is_reached_and_held() -> None:
 
 
 async def test_ardusub_yaw_rate_option_swallows_small_rates() -> None:
-    async with running(stub_config(speedup=5.0, ardusub_yaw_rate=True)) as (sim, gcs):
+    async with running(ideal_config(speedup=5.0, ardusub_yaw_rate=True)) as (sim, gcs):
         await guided_and_armed(gcs)
         for _ in range(20):
             gcs.setpoint(BODY_NED, SURGE_YAW_RATE, vx=0.0, yaw_rate=math.radians(0.9))

@@ -7,7 +7,8 @@ import statistics
 
 import pytest
 
-from guidance.geodesy import GeoPoint, NedPoint, geo_to_ned, ned_to_geo
+from guidance.ardupilot_location import ardupilot_geo_to_ned
+from guidance.geodesy import GeoPoint, geo_to_ned
 from guidance.link import mavlink_dialect as m
 from guidance.types import Pose
 from sitl.ardusub import MODES_BY_NAME
@@ -25,19 +26,19 @@ def autopilot(pose: Pose, origin: GeoPoint | None = ORIGIN) -> Autopilot:
 
 
 def test_pose_messages_report_the_true_state() -> None:
-    ap = autopilot(Pose(3.0, -4.0, math.radians(-100.0)))
+    ap = autopilot(Pose(300.0, -400.0, math.radians(-100.0)))
     ap.advance_to(2.5)
     builder = TelemetryBuilder(NoiseOptions(), "4.5.7")
     local = builder.build(m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, ap, STATUS)
-    assert (local.time_boot_ms, local.x, local.y, local.z) == (2500, 3.0, -4.0, 0.0)
+    assert (local.time_boot_ms, local.x, local.y, local.z) == (2500, 300.0, -400.0, 0.0)
     attitude = builder.build(m.MAVLINK_MSG_ID_ATTITUDE, ap, STATUS)
     assert attitude.yaw == pytest.approx(math.radians(-100.0))
     assert attitude.yawspeed == 0.0
     position = builder.build(m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, ap, STATUS)
-    expected = ned_to_geo(NedPoint(3.0, -4.0), ORIGIN)
-    assert (position.lat, position.lon) == (
-        round(expected.lat_deg * 1e7), round(expected.lon_deg * 1e7),
-    )  # fmt: skip
+    # Where ArduPilot's own frame puts the local position: its flat scaling, to the 1e-7
+    # degree the EKF truncates to (1.1 cm); the exact WGS-84 plane is 1.1 m off here.
+    reported = ardupilot_geo_to_ned(GeoPoint(position.lat * 1e-7, position.lon * 1e-7), ORIGIN)
+    assert abs(reported.north_m - 300.0) < 0.0112 and abs(reported.east_m + 400.0) < 0.0112
     assert position.hdg == 26000  # -100 deg as 0..359.99 in centidegrees
     assert position.alt == 12000 and position.relative_alt == 0
 

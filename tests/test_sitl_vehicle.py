@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from guidance.kinematics import wrap_angle
 from guidance.types import Pose
 from sitl.vehicle import (
     BodyVelocityTarget,
@@ -183,3 +185,72 @@ def test_advance_refuses_bad_time_steps(dt: float) -> None:
     with pytest.raises(ValueError, match="dt_s"):
         model.advance(dt)
     assert model.time_s == 0.0
+
+
+def test_the_ideal_vehicle_is_the_default_and_ardusubs_is_not_ideal() -> None:
+    assert ModelOptions().ideal
+    assert not ModelOptions.ardusub().ideal
+
+
+def test_the_ardusub_vehicle_reaches_part_of_a_step_at_once_creeps_and_coasts() -> None:
+    options = ModelOptions.ardusub()
+    model = flying(Pose(0.0, 0.0, 0.0), replace(options, velocity_timeout_s=1e9))
+    model.set_targets(BodyVelocityTarget(1.0), YawRateTarget(0.0))
+    model.advance(options.velocity_delay_s * 0.9)
+    assert model.velocity_n_m_s == 0.0  # the setpoint has not acted yet
+    model.advance(1.0)
+    at_1_s = model.velocity_n_m_s
+    assert at_1_s == pytest.approx(options.velocity_fast_gain, abs=0.05)  # 0.55-0.6 of it
+    model.advance(9.0)
+    assert at_1_s + 0.05 < model.velocity_n_m_s < 0.85  # creeps, short of the target
+    model.set_targets(BodyVelocityTarget(0.0), YawRateTarget(0.0))
+    model.advance(1.0)
+    coasting = model.velocity_n_m_s
+    assert 0.1 < coasting < 0.3  # a zero setpoint leaves the slow part
+    start_x = model.pose.x_m
+    model.advance(8.0)
+    assert model.pose.x_m - start_x > 0.8  # metres of coast
+    assert model.velocity_n_m_s < coasting
+
+
+def test_the_ardusub_vehicle_slips_sideways_in_a_turn_at_speed() -> None:
+    model = flying(Pose(0.0, 0.0, 0.0), ModelOptions.ardusub())
+    sway = []
+    for _ in range(400):  # 8 s of surge 0.5 m/s, 30 deg/s, re-sent at 50 Hz as the service does
+        c, s = math.cos(model.pose.yaw_rad), math.sin(model.pose.yaw_rad)
+        model.set_targets(VelocityTarget(0.5 * c, 0.5 * s), YawRateTarget(math.radians(30.0)))
+        model.advance(0.02)
+        sway.append(-model.velocity_n_m_s * s + model.velocity_e_m_s * c)
+    # The velocity lags the heading: to port while turning to starboard (a real ArduSub from
+    # rest: -0.09 to -0.11 m/s; the model from rest about half of that, docs/vehicle.md).
+    assert min(sway) < -0.03
+
+
+def test_the_ardusub_vehicle_runs_on_past_its_heading_target_and_comes_back() -> None:
+    model = flying(Pose(0.0, 0.0, 0.0), ModelOptions.ardusub())
+    model.set_targets(VelocityTarget(0.0, 0.0), YawRateTarget(math.radians(30.0)))
+    model.advance(1.0)
+    assert math.degrees(model.yaw_rate_rad_s) < 28.0  # lags its target
+    model.advance(4.0)
+    model.set_targets(VelocityTarget(0.0, 0.0), YawRateTarget(0.0))
+    target = model.heading_target_rad
+    model.advance(2.0)
+    ran_on = math.degrees(wrap_angle(model.pose.yaw_rad - target))
+    assert ran_on > 1.0
+    model.advance(30.0)
+    assert abs(math.degrees(wrap_angle(model.pose.yaw_rad - target))) < ran_on / 2
+
+
+def test_the_ardusub_hold_from_speed_overshoots_and_settles() -> None:
+    model = flying(Pose(0.0, 0.0, 0.0), ModelOptions.ardusub())
+    for _ in range(400):
+        model.set_targets(BodyVelocityTarget(0.5), YawRateTarget(0.0))
+        model.advance(0.02)
+    point = model.pose.x_m
+    distances = []
+    for _ in range(400):
+        model.set_targets(PositionTarget(point, 0.0), YawRateTarget(0.0))
+        model.advance(0.02)
+        distances.append(abs(model.pose.x_m - point))
+    assert 0.1 < max(distances) < 0.35  # real ArduSub from 0.33 m/s: 0.23 m
+    assert distances[-1] < 0.1

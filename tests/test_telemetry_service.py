@@ -14,6 +14,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from e2e_support import toml_text
 from ports import free_tcp_port
 from telemetry_support import endpoint, finish, guidance, reaped, wait_for
 
@@ -29,12 +30,8 @@ def service_config(tmp_path: Path, **telemetry: object) -> Path:
     """The shipped service configuration with [telemetry] changed, written to tmp_path."""
     data = tomllib.loads(DEFAULT_CONFIG.read_text(encoding="utf-8"))
     data["telemetry"].update(telemetry)
-    lines = []
-    for table, values in data.items():
-        lines.append(f"[{table}]")
-        lines += [f"{key} = {json.dumps(value)}" for key, value in values.items()]
     path = tmp_path / "guidance.toml"
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    path.write_text(toml_text(data), encoding="utf-8")
     return path
 
 

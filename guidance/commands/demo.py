@@ -10,6 +10,7 @@ from guidance.configfile import ConfigError
 from guidance.controllers import CONTROLLER_NAMES
 from guidance.demo import DemoOptions, run_demo
 from guidance.scenario import SCENARIO_NAMES
+from sitl.config import VEHICLES
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -32,6 +33,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("--speed", type=float, help="trajectory speed U, m/s")
     parser.add_argument("--config", help="service configuration (default config/guidance.toml)")
     parser.add_argument("--no-telemetry", action="store_true", help="do not start zenoh")
+    parser.add_argument(
+        "--vehicle",
+        choices=VEHICLES,
+        help="the stub's vehicle: ardusub (identified on a real ArduSub, the stub's default) "
+        "or ideal (the paper's eq 2, flown exactly)",
+    )
     parser.set_defaults(handler=main)
 
 
@@ -45,6 +52,7 @@ def main(args: argparse.Namespace) -> int:
         speed_m_s=args.speed,
         config_path=args.config,
         telemetry=not args.no_telemetry,
+        sitl_args=("--vehicle", args.vehicle) if args.vehicle else (),
     )
     try:
         result = asyncio.run(run_demo(options))

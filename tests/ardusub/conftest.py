@@ -41,14 +41,13 @@ def pilot(sitl: ArduSubSitl) -> Iterator[Pilot]:
     with Pilot(f"tcp:127.0.0.1:{sitl.ports.serial2}") as ground_station:
         ground_station.wait_ready(timeout_s=120.0)
         ground_station.set_param("SIM_SPEEDUP", 1.0)
-        print(f"\nArduSub SITL ready in {time.monotonic() - started:.1f} s (boot at {BOOT_SPEEDUP:g}x)")
+        ready_s = time.monotonic() - started
+        print(f"\nArduSub SITL ready in {ready_s:.1f} s (boot at {BOOT_SPEEDUP:g}x)")
         yield ground_station
 
 
 @pytest.fixture()
-def service_factory(
-    sitl: ArduSubSitl, pilot: Pilot, tmp_path: Path
-) -> Iterator[type[object]]:
+def service_factory(sitl: ArduSubSitl, pilot: Pilot, tmp_path: Path) -> Iterator[type[object]]:
     """`start(overrides)` runs the service on SERIAL1 with the shipped configuration plus
     `overrides`, and a telemetry subscriber; both are stopped after the test, and the
     vehicle is handed back to POSHOLD."""

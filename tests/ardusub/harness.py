@@ -9,6 +9,7 @@ come from its zenoh telemetry (`setpoint`), its states and events from `event`.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -57,16 +58,22 @@ def place(name: str, pose: PoseSample, depths_m: Sequence[float] | None = None) 
     return Placed(moved, (pose.north_m, pose.east_m))
 
 
-def segment_distance(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+def segment_distance(
+    p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]
+) -> float:
     ax, ay = b[0] - a[0], b[1] - a[1]
     length2 = ax * ax + ay * ay
-    t = 0.0 if length2 == 0 else max(0.0, min(1.0, ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay) / length2))
+    t = (
+        0.0
+        if length2 == 0
+        else max(0.0, min(1.0, ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay) / length2))
+    )
     return math.hypot(p[0] - a[0] - t * ax, p[1] - a[1] - t * ay)
 
 
 def cross_track_m(point: tuple[float, float], waypoints: Sequence[tuple[float, float]]) -> float:
     """Distance to the nearest leg of the polyline."""
-    return min(segment_distance(point, a, b) for a, b in zip(waypoints, waypoints[1:], strict=False))
+    return min(segment_distance(point, a, b) for a, b in itertools.pairwise(waypoints))
 
 
 def percentile(values: Sequence[float], fraction: float) -> float:
@@ -201,7 +208,7 @@ class FlightResult:
 def yaw_rate_steps(setpoints: Sequence[tuple[float, dict[str, Any]]]) -> list[float]:
     """|change| of the yaw-rate command between consecutive tracking setpoints."""
     rates = [float(msg["yaw_rate_rad_s"]) for _, msg in setpoints if msg.get("reason") == "track"]
-    return [abs(b - a) for a, b in zip(rates, rates[1:], strict=False)]
+    return [abs(b - a) for a, b in itertools.pairwise(rates)]
 
 
 def measure(
@@ -226,7 +233,11 @@ def measure(
         result.max_yaw_rate_step_rad_s = max(steps)
     last = waypoints[-1]
     if math.isfinite(result.done_s):
-        hold = [math.hypot(p.north_m - last[0], p.east_m - last[1]) for p in track if result.done_s <= p.t_s <= result.done_s + hold_s]
+        hold = [
+            math.hypot(p.north_m - last[0], p.east_m - last[1])
+            for p in track
+            if result.done_s <= p.t_s <= result.done_s + hold_s
+        ]
         if hold:
             result.hold_max_m = max(hold)
             result.final_error_m = hold[0]
@@ -239,9 +250,9 @@ def reference_end_s(telemetry: Telemetry, since_s: float, last: tuple[float, flo
     """When the service's reference point reached the last waypoint (its state samples)."""
     for t, msg in telemetry.of("state", since_s):
         x, y = msg.get("reference_x_m"), msg.get("reference_y_m")
-        if msg.get("state") == "tracking" and x is not None and y is not None:
-            if math.hypot(float(x) - last[0], float(y) - last[1]) < 1e-3:
-                return t
+        tracking = msg.get("state") == "tracking" and x is not None and y is not None
+        if tracking and math.hypot(float(x) - last[0], float(y) - last[1]) < 1e-3:
+            return t
     return math.nan
 
 
@@ -257,24 +268,39 @@ def wait_state(telemetry: Telemetry, state: str, since_s: float, timeout_s: floa
     raise AssertionError(f"service not {state} within {timeout_s:.0f} s (states: {seen})")
 
 
-def wait_mission(telemetry: Telemetry, since_s: float, waypoints: Sequence[tuple[float, float]], timeout_s: float = 20.0) -> None:
+def wait_mission(
+    telemetry: Telemetry,
+    since_s: float,
+    waypoints: Sequence[tuple[float, float]],
+    timeout_s: float = 20.0,
+) -> None:
     """Until the service publishes a mission with these waypoints (within 5 cm)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         for _, msg in telemetry.of("mission", since_s):
             points = [tuple(p[:2]) for p in msg.get("waypoints_ned_m", [])]
             if len(points) == len(waypoints) and all(
-                math.hypot(a[0] - b[0], a[1] - b[1]) < 0.05 for a, b in zip(points, waypoints, strict=True)
+                math.hypot(a[0] - b[0], a[1] - b[1]) < 0.05
+                for a, b in zip(points, waypoints, strict=True)
             ):
                 return
         time.sleep(0.05)
     raise AssertionError("the service did not download the uploaded mission")
 
 
-def upload(pilot: Pilot, waypoints: Sequence[tuple[float, float]], speed_m_s: float, depths_m: Sequence[float] | None = None) -> None:
+def upload(
+    pilot: Pilot,
+    waypoints: Sequence[tuple[float, float]],
+    speed_m_s: float,
+    depths_m: Sequence[float] | None = None,
+) -> None:
     assert pilot.origin is not None
     items = mission_items_from_local(
-        waypoints, pilot.origin, depths_m=depths_m, leg_speeds_m_s=[speed_m_s] * (len(waypoints) - 1), approach_speed_m_s=speed_m_s
+        waypoints,
+        pilot.origin,
+        depths_m=depths_m,
+        leg_speeds_m_s=[speed_m_s] * (len(waypoints) - 1),
+        approach_speed_m_s=speed_m_s,
     )
     pilot.upload_mission(items)
 
@@ -317,3 +343,25 @@ def fly(
     ]
     measure(result, placed.waypoints_m, pilot.track_since(result.tracking_s), hold_s)
     return result
+
+
+def depth_errors_m(result: FlightResult, depths_m: Sequence[float]) -> list[float]:
+    """|depth - the leg's depth at the vehicle's place on it| over the tracking window: the
+    depth interpolated along the nearest leg, as the mission means it."""
+    waypoints, errors = result.waypoints, []
+    window_end = result.reference_end_s if math.isfinite(result.reference_end_s) else result.done_s
+    for p in result.track:
+        if not result.tracking_s + TRACKING_FROM_S <= p.t_s <= window_end:
+            continue
+        point = (p.north_m, p.east_m)
+        leg = min(
+            range(len(waypoints) - 1),
+            key=lambda i: segment_distance(point, waypoints[i], waypoints[i + 1]),
+        )
+        (n0, e0), (n1, e1) = waypoints[leg], waypoints[leg + 1]
+        length2 = (n1 - n0) ** 2 + (e1 - e0) ** 2
+        fraction = ((p.north_m - n0) * (n1 - n0) + (p.east_m - e0) * (e1 - e0)) / length2
+        fraction = min(max(fraction, 0.0), 1.0)
+        expected = depths_m[leg] + (depths_m[leg + 1] - depths_m[leg]) * fraction
+        errors.append(abs(p.down_m - expected))
+    return errors

@@ -1,0 +1,61 @@
+"""The shipped default (the extended controller, fully actuated: moving position targets)
+on the stub's identified ArduSub vehicle: the paper's two scenarios at 0.5 m/s flown to done
+within tolerance with smooth yaw-rate commands, judged from the stub's own logs.
+
+The stub answers a moving position target with its hold model (docs/vehicle.md): that
+response was not identified on the real autopilot, and the stub's cross-track figures for
+this form (printed) are 2-5x the real ArduSub's (tests/ardusub); they are not asserted here."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import pytest
+from e2e_support import flight
+
+from guidance.scenario import load_scenario
+
+DEFAULT = '[controller]\nname = "extended"\n[controller.extended]\nfully_actuated = true\n'
+TRACK_MASK = 1472
+FROM_S = 5.0
+
+
+def cross_track_m(x: float, y: float, waypoints: list[tuple[float, float]]) -> float:
+    best = math.inf
+    for (x0, y0), (x1, y1) in itertools.pairwise(waypoints):
+        dx, dy = x1 - x0, y1 - y0
+        t = max(0.0, min(1.0, ((x - x0) * dx + (y - y0) * dy) / (dx * dx + dy * dy)))
+        best = min(best, math.hypot(x - x0 - t * dx, y - y0 - t * dy))
+    return best
+
+
+@pytest.mark.parametrize("scenario", ["polyline", "trapezoid"])
+async def test_the_default_tracks_the_papers_scenarios_on_the_identified_vehicle(
+    tmp_path: Path, scenario: str
+) -> None:
+    waypoints = [tuple(p) for p in load_scenario(scenario).waypoints_m]
+    async with flight(tmp_path, scenario, DEFAULT) as f:
+        await f.service.wait_log("-> ready")
+        await f.pilot.engage()
+        await f.service.wait_log("ready -> tracking")
+        await f.service.wait_log("mission done (within tolerance)", timeout_s=150.0)
+        setpoints, track = f.setpoints(), f.track()
+    flown = [r for r in setpoints if r["type_mask"] == TRACK_MASK and r.get("accepted", True)]
+    assert len(flown) > 100, "the default sends moving position targets"
+    t0, t_end = flown[0]["t_s"], flown[-1]["t_s"]
+    window = [
+        cross_track_m(p["x_m"], p["y_m"], waypoints)
+        for p in track
+        if t0 + FROM_S <= p["t_s"] <= t_end
+    ]
+    rms_m = math.sqrt(sum(d * d for d in window) / len(window))
+    steps = sorted(abs(b["yaw_rate"] - a["yaw_rate"]) for a, b in itertools.pairwise(flown))
+    p95 = steps[int(0.95 * len(steps))]
+    print(
+        f"default on the identified stub, {scenario}: RMS {rms_m:.3f} m, "
+        f"max {max(window):.3f} m, p95 |dr| {p95:.3f} rad/s"
+    )
+    assert p95 <= 0.15
+    assert max(window) < 1.0
