@@ -50,7 +50,7 @@ def pilot(sitl: ArduSubSitl) -> Iterator[Pilot]:
 def service_factory(sitl: ArduSubSitl, pilot: Pilot, tmp_path: Path) -> Iterator[type[object]]:
     """`start(overrides)` runs the service on SERIAL1 with the shipped configuration plus
     `overrides`, and a telemetry subscriber; both are stopped after the test, and the
-    vehicle is handed back to POSHOLD."""
+    vehicle is handed back to POSHOLD and disarmed."""
     started: list[tuple[Service, Telemetry]] = []
 
     class Started:
@@ -69,8 +69,18 @@ def service_factory(sitl: ArduSubSitl, pilot: Pilot, tmp_path: Path) -> Iterator
     for service, telemetry in started:
         telemetry.close()
         service.stop()
+
+
+@pytest.fixture(autouse=True)
+def hand_back(pilot: Pilot) -> Iterator[None]:
+    """After every test the pilot takes the vehicle back (POSHOLD) and disarms, so that every
+    flight begins as a pilot begins one: GUIDED, then arm (an armed vehicle carries its
+    velocity loop's state into GUIDED)."""
+    yield
     if pilot.mode != MODE_POSHOLD:
         pilot.set_mode(MODE_POSHOLD)
+    if pilot.armed:
+        pilot.disarm()
     pilot.forget_track()
 
 
