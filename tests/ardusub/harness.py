@@ -181,7 +181,6 @@ class FlightResult:
     name: str
     done: bool = False
     done_how: str = ""
-    engage_s: float = math.nan  # monotonic time of arming in GUIDED
     tracking_s: float = math.nan  # first `tracking` state
     reference_end_s: float = math.nan
     done_s: float = math.nan
@@ -305,6 +304,25 @@ def upload(
     pilot.upload_mission(items)
 
 
+def engage(
+    pilot: Pilot,
+    telemetry: Telemetry,
+    waypoints: Sequence[tuple[float, float]],
+    speed_m_s: float,
+    depths_m: Sequence[float] | None = None,
+) -> tuple[float, float]:
+    """What the pilot does to start a flight: upload the mission, wait until the service has
+    it and is ready, select GUIDED and arm. Returns (upload time, tracking start)."""
+    since = time.monotonic()
+    upload(pilot, waypoints, speed_m_s, depths_m)
+    wait_mission(telemetry, since, waypoints)
+    wait_state(telemetry, "ready", since, 10.0)
+    pilot.set_mode(MODE_GUIDED)
+    if not pilot.armed:
+        pilot.arm()
+    return since, wait_state(telemetry, "tracking", since, 10.0)
+
+
 def fly(
     pilot: Pilot,
     telemetry: Telemetry,
@@ -319,16 +337,8 @@ def fly(
     """Fly `scenario` at `speed_m_s` with the service already running; hand the vehicle
     back (POSHOLD) after `hold_s` of the end hold."""
     placed = place(scenario, pilot.pose(), depths_m)
-    since = time.monotonic()
-    upload(pilot, placed.waypoints_m, speed_m_s, depths_m)
-    wait_mission(telemetry, since, placed.waypoints_m)
-    wait_state(telemetry, "ready", since, 10.0)
     result = FlightResult(name)
-    pilot.set_mode(MODE_GUIDED)
-    if not pilot.armed:
-        pilot.arm()
-    result.engage_s = time.monotonic()
-    result.tracking_s = wait_state(telemetry, "tracking", since, 10.0)
+    since, result.tracking_s = engage(pilot, telemetry, placed.waypoints_m, speed_m_s, depths_m)
     result.done_s = wait_state(telemetry, "done", since, timeout_s)
     done_events = [
         msg for _, msg in telemetry.of("event", since) if msg.get("kind") == "mission_done"

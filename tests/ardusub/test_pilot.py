@@ -7,7 +7,7 @@ import math
 import time
 
 from conftest import record_figures
-from harness import place, upload, wait_mission, wait_state
+from harness import engage, place, upload, wait_mission, wait_state
 
 from guidance.ardusub_pilot import MODE_GUIDED, MODE_POSHOLD, Pilot
 
@@ -19,14 +19,7 @@ def test_poshold_mid_mission_stops_the_service_and_guided_resumes_from_zero(
 ) -> None:
     _, telemetry = service_factory.start()
     placed = place("polyline", pilot.pose())
-    since = time.monotonic()
-    upload(pilot, placed.waypoints_m, 0.5)
-    wait_mission(telemetry, since, placed.waypoints_m)
-    wait_state(telemetry, "ready", since, 10.0)
-    pilot.set_mode(MODE_GUIDED)
-    if not pilot.armed:
-        pilot.arm()
-    tracking_s = wait_state(telemetry, "tracking", since, 10.0)
+    _, tracking_s = engage(pilot, telemetry, placed.waypoints_m, 0.5)
     time.sleep(6.0)
     pilot.set_mode(MODE_POSHOLD)
     handed_back_s = wait_state(telemetry, "ready", tracking_s + 0.01, 5.0)
@@ -62,14 +55,7 @@ def test_poshold_mid_mission_stops_the_service_and_guided_resumes_from_zero(
 def test_a_mission_uploaded_mid_run_is_flown(pilot: Pilot, service_factory: type) -> None:
     _, telemetry = service_factory.start()
     first = place("polyline", pilot.pose())
-    since = time.monotonic()
-    upload(pilot, first.waypoints_m, 0.5)
-    wait_mission(telemetry, since, first.waypoints_m)
-    wait_state(telemetry, "ready", since, 10.0)
-    pilot.set_mode(MODE_GUIDED)
-    if not pilot.armed:
-        pilot.arm()
-    tracking_s = wait_state(telemetry, "tracking", since, 10.0)
+    _, tracking_s = engage(pilot, telemetry, first.waypoints_m, 0.5)
     time.sleep(5.0)
     # A new mission from where the vehicle is now: the trapezoid's first three legs.
     second = place("trapezoid", pilot.pose())
