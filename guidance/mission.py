@@ -86,6 +86,11 @@ class MissionError(Exception):
     """A mission that cannot be flown or transferred; the reason is the message."""
 
 
+class MissionBusyError(MissionError):
+    """The autopilot refused a transfer (MAV_MISSION_DENIED): ArduPilot does so while
+    another link is uploading a mission. Normal traffic; try again shortly."""
+
+
 @dataclass(frozen=True, slots=True)
 class MissionItem:
     """One mission item as on the wire (the fields of MISSION_ITEM_INT).

@@ -51,6 +51,7 @@ from guidance.mission import (
     MAV_CMD_NAV_LAST,
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_TYPE_MISSION,
+    MissionBusyError,
     MissionError,
     MissionItem,
 )
@@ -85,6 +86,7 @@ _GLOBAL_FRAMES = frozenset(
         FRAME_GLOBAL_TERRAIN_ALT_INT,
     }
 )
+MAV_MISSION_DENIED = mavlink_dialect.MAV_MISSION_DENIED
 _LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 12, 20, 21})
 """Frames whose x, y are metres (MISSION_ITEM_INT encodes them as metres x 1e4)."""
 
@@ -343,7 +345,8 @@ class MissionClient:
             if reply.get_type() != "MISSION_ACK":
                 return reply
             if refused:
-                raise MissionError(f"mission download refused at {what}: {result_name(reply.type)}")
+                error = MissionBusyError if reply.type == MAV_MISSION_DENIED else MissionError
+                raise error(f"mission download refused at {what}: {result_name(reply.type)}")
             refused = True
         return None
 

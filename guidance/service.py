@@ -33,7 +33,14 @@ from guidance.depth import DepthProfile, VerticalSpeedLaw
 from guidance.engagement import ENGAGED_STATES, Inputs, State, next_state
 from guidance.geodesy import GeoPoint, NedPoint
 from guidance.link import Link, LinkClosedError, MavMessage, open_link
-from guidance.mission import Mission, MissionError, MissionItem, MissionWatcher, mission_from_items
+from guidance.mission import (
+    Mission,
+    MissionBusyError,
+    MissionError,
+    MissionItem,
+    MissionWatcher,
+    mission_from_items,
+)
 from guidance.mission_protocol import MissionClient
 from guidance.path import ReferencePath
 from guidance.pose_input import PoseAssembler, PoseProblem, PoseRejected, PoseSample
@@ -908,7 +915,9 @@ class GuidanceService:
             except MissionError as exc:
                 if self._watcher is not None:
                     self._watcher.note_download_failed()
-                log.warning("mission download failed: %s (retrying in %.0f s)", exc, _RETRY_S)
+                # Refused while a ground station uploads: normal traffic, not a warning.
+                level = logging.INFO if isinstance(exc, MissionBusyError) else logging.WARNING
+                log.log(level, "mission download failed: %s (retrying in %.0f s)", exc, _RETRY_S)
                 self._event("mission_rejected", f"mission download failed: {exc}")
                 asyncio.get_running_loop().call_later(_RETRY_S, self._mission_trigger.set)
                 continue
