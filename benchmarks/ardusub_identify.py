@@ -15,7 +15,12 @@ The programme (`PROGRAMME`) has blocks, each starting from a hold at rest:
 - ramps of surge (0 -> 1 m/s in 10 s) and yaw rate (0 -> 57 deg/s in 6 s);
 - surge 0.5 m/s with a yaw rate of 30 deg/s (turning at speed: the velocity loop sideways);
 - surge 0.5 m/s and then no setpoints at all (ArduSub's 3 s velocity timeout);
-- surge 0.5 m/s and then the hold at once (the end of a mission).
+- surge 0.5 m/s and then the hold at once (the end of a mission);
+- moving points (position and velocity, type_mask 1472, the service's default form): the
+  paper's poly-line and trapezoid, from the vehicle's position and turned to its heading,
+  each at 0.5 and 0.25 m/s, flown by the shipped default controller run here on the
+  autopilot's poses exactly as the service runs it (its moving points and yaw rates, whole
+  degrees carried), then a hold.
 
 Ground truth is the autopilot's own LOCAL_POSITION_NED and ATTITUDE at 50 Hz, on its
 clock (time_boot_ms); the whole-degree yaw-rate target is read from the SITL's dataflash
@@ -28,7 +33,7 @@ log (ATT.DesYaw, the attitude controller's heading target). The fitting is
 - `OUT/raw.json`: the recorded flight, from which `--raw FILE` refits without a SITL;
 - `OUT/identify.png`: commanded against measured (and the fitted model), block by block;
 
-and prints the table. Defaults: `OUT` = out/identify, about 5 minutes at speedup 1 (the SITL
+and prints the table. Defaults: `OUT` = out/identify, about 9 minutes at speedup 1 (the SITL
 boots at `--boot-speedup`, 5, and flies at 1).
 
     ARDUSUB_SITL=/path/to/ardusub .venv/bin/python benchmarks/ardusub_identify.py
@@ -50,10 +55,14 @@ from typing import Any
 from benchlib import ROOT, machine_line
 
 from guidance import identification as ident
-from guidance.ardusub import hold_setpoint, surge_yaw_rate_setpoint
-from guidance.ardusub_pilot import MODE_GUIDED, Pilot, PilotError
+from guidance.ardusub import hold_setpoint, surge_yaw_rate_setpoint, track_setpoint
+from guidance.ardusub_pilot import MODE_GUIDED, Pilot, PilotError, PoseSample
 from guidance.ardusub_sitl import ArduSubSitl, SitlNotFoundError, sitl_from_environment
-from guidance.types import Command
+from guidance.config import load_config
+from guidance.controllers import Controller, make_controller
+from guidance.path import ReferencePath
+from guidance.types import Command, Pose
+from guidance.yaw_rate_quantizer import YawRateQuantizer
 
 RATE_HZ = 50.0
 TARGET = (1, 1)
@@ -66,7 +75,8 @@ MSG_AUTOPILOT_VERSION = 148
 class Segment:
     """One piece of the programme: `kind` velocity (surge and yaw rate, ramped linearly from
     the `start` to the `end` values), hold (position of the vehicle when it begins, zero
-    velocity) or silent (no setpoints at all)."""
+    velocity), silent (no setpoints at all) or track (the shipped default controller
+    flying `path` at `surge_start_m_s`, on and on after its end until the segment ends)."""
 
     block: str
     label: str
@@ -78,6 +88,7 @@ class Segment:
     yaw_rate_end_deg_s: float = 0.0
     sine_amplitude_deg_s: float = 0.0  # a yaw-rate sine on top of the ramp
     sine_frequency_hz: float = 0.0
+    path: str = ""
 
     def yaw_rate_deg_s(self, elapsed_s: float) -> float:
         """The yaw rate commanded `elapsed_s` into the segment."""
@@ -103,6 +114,22 @@ def sine(block: str, duration_s: float, amplitude_deg_s: float, frequency_hz: fl
 
 def hold(block: str, duration_s: float) -> Segment:
     return Segment(block, "hold", "hold", duration_s)
+
+
+PATHS: dict[str, tuple[tuple[float, float], ...]] = {
+    # The paper's scenarios from their start points (north, east, metres).
+    "polyline": ((0.0, 0.0), (0.5, 1.0), (2.5, 3.0), (2.5, 5.0), (4.5, 7.0)),
+    "trapezoid": ((0.0, 0.0), (1.0, 0.5), (7.0, 0.5), (5.0, 2.5), (3.0, 2.5), (1.0, 0.5),
+                  (6.2, 0.5)),
+}  # fmt: skip
+TRACK_REST_S = 6.0  # the controller goes on this long after the path's time, then the hold
+
+
+def track(path: str, speed_m_s: float) -> tuple[Segment, Segment]:
+    duration_s = ReferencePath(PATHS[path], speed_m_s).duration_s + TRACK_REST_S
+    block = f"track {path} {speed_m_s:g}"
+    moving = Segment(block, "track", "track", duration_s, speed_m_s, speed_m_s, path=path)
+    return moving, hold(block, 3.0)
 
 
 ONE_RAD_S_DEG = math.degrees(1.0)
@@ -155,6 +182,8 @@ PROGRAMME: tuple[Segment, ...] = (
     velocity("hold from speed", "still", 1.0, 0.0, 0.0),
     velocity("hold from speed", "step", 8.0, 0.5, 0.0),
     hold("hold from speed", 8.0),
+    *(segment for speed in (0.5, 0.25) for segment in track("polyline", speed)),
+    *(segment for speed in (0.5, 0.25) for segment in track("trapezoid", speed)),
 )
 
 
@@ -170,9 +199,12 @@ class Recorder:
         start_s = time.monotonic()
         self.segments.append({**asdict(segment), "start_s": start_s})
         hold_point = None
+        pose = self.pilot.pose()
         if segment.kind == "hold":
-            pose = self.pilot.pose()
             hold_point = (pose.north_m, pose.east_m, pose.down_m)
+        tracker = None
+        if segment.kind == "track":
+            tracker = Tracker(segment, pose)
         tick = 0
         while (now_s := time.monotonic()) < start_s + segment.duration_s:
             fraction = (now_s - start_s) / segment.duration_s
@@ -187,9 +219,45 @@ class Recorder:
                 assert hold_point is not None
                 self.pilot.send(hold_setpoint(0, TARGET, *hold_point))
                 self.commands.append([now_s, ident.HOLD, 0.0, 0.0, *hold_point])
+            elif segment.kind == "track":
+                assert tracker is not None
+                self.pilot.send(tracker.setpoint(self.pilot.pose(), now_s - start_s))
+                self.commands.append([now_s, *tracker.row])
             tick += 1
             time.sleep(max(0.0, start_s + tick / RATE_HZ - time.monotonic()))
         self.segments[-1]["end_s"] = time.monotonic()
+
+
+class Tracker:
+    """The shipped default controller (the service's embedded configuration) flying a
+    track segment's path, turned to the vehicle's heading from where it is, as the service
+    flies a mission; `row` is the last setpoint's record (kind, velocity, point, depth)."""
+
+    def __init__(self, segment: Segment, pose: PoseSample) -> None:
+        config = load_config(None)
+        self.controller: Controller = make_controller(
+            config.controller.name, config.controller.gains, config.limits,
+            config.controller.extended,
+        )  # fmt: skip
+        self.quantizer = YawRateQuantizer(1.0 / RATE_HZ, config.limits.yaw_rate_max_rad_s)
+        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        path = ReferencePath(
+            [(pose.north_m + c * n - s * e, pose.east_m + s * n + c * e)
+             for n, e in PATHS[segment.path]],
+            segment.surge_start_m_s,
+        )  # fmt: skip
+        self.down_m = pose.down_m
+        self.controller.start(path, Pose(pose.north_m, pose.east_m, pose.yaw_rad), 0.0)
+        self.row: list[float] = []
+
+    def setpoint(self, pose: PoseSample, elapsed_s: float) -> Any:
+        command = self.controller.step(Pose(pose.north_m, pose.east_m, pose.yaw_rad), elapsed_s)
+        point = command.target
+        assert point is not None, "the shipped default sends moving position targets"
+        rate = self.quantizer.quantize(command.yaw_rate_rad_s, elapsed_s)
+        self.row = [ident.TRACK, point.north_m_s, point.east_m_s, point.north_m, point.east_m,
+                    self.down_m]  # fmt: skip
+        return track_setpoint(0, TARGET, point, rate, self.down_m, 0.0)
 
 
 def dataflash_heading_targets(log_dir: Path) -> list[list[float]]:

@@ -22,9 +22,12 @@ Two kinds of result:
   target drops to zero, all in north-east, where ArduSub closes the loop), `YawLoop` (a
   heading target that moves at the commanded whole-degree rate, a rate demand of that rate
   plus `heading_gain_1_s` times the heading error, a fast part of the chosen form and a slow
-  integral part) and `HoldLoop` (the position target: speed `position_gain_1_s` per metre of
-  error, at most `speed_limit_m_s`, through the velocity loop). The SITL stub flies the
-  same equations (`sitl.vehicle`, `ModelOptions.ardusub`).
+  integral part), `HoldLoop` (the position target that takes over from velocity targets:
+  speed `position_gain_1_s` per metre of error, at most `speed_limit_m_s`, through the
+  velocity loop) and `TrackLoop` (a stream of moving position targets, the service's
+  default form: the point's velocity fed forward and the error corrected, through the
+  velocity loop). The SITL stub flies the same equations (`sitl.vehicle`,
+  `ModelOptions.ardusub`).
 
 Units are in the names; angles in radians unless the name says degrees.
 """
@@ -48,6 +51,10 @@ VELOCITY = 1.0
 """Command kind: surge and yaw rate in the body frame (type_mask 1479)."""
 HOLD = 2.0
 """Command kind: position of the vehicle with zero velocity (type_mask 1472)."""
+TRACK = 3.0
+"""Command kind: a moving point, position and velocity in local NED (type_mask 1472); its
+row holds the point's north and east velocity where a velocity row holds surge and yaw
+rate."""
 VELOCITY_TIMEOUT_S = 3.0
 """ArduSub zeroes a GUIDED velocity target this long after the last setpoint."""
 FAST_WINDOW_S = 1.5
@@ -124,9 +131,11 @@ class Flight:
     setpoint_kind: Array
     setpoint_surge_m_s: Array
     setpoint_yaw_rate_rad_s: Array
-    setpoint_hold_n_m: Array
+    setpoint_hold_n_m: Array  # the point of a hold or of a moving target
     setpoint_hold_e_m: Array
     segments: tuple[Segment, ...]
+    setpoint_track_vn_m_s: Array = field(default_factory=lambda: np.zeros(0))
+    setpoint_track_ve_m_s: Array = field(default_factory=lambda: np.zeros(0))
     heading_target_t_s: Array = field(default_factory=lambda: np.zeros(0))
     heading_target_rad: Array = field(default_factory=lambda: np.zeros(0))
 
@@ -166,6 +175,8 @@ class Flight:
             setpoint_hold_n_m=commands[:, 4],
             setpoint_hold_e_m=commands[:, 5],
             segments=segments,
+            setpoint_track_vn_m_s=np.where(commands[:, 1] == TRACK, commands[:, 2], 0.0),
+            setpoint_track_ve_m_s=np.where(commands[:, 1] == TRACK, commands[:, 3], 0.0),
             heading_target_t_s=targets[:, 0],
             heading_target_rad=np.unwrap(targets[:, 1]) if len(targets) else targets[:, 1],
         )
@@ -896,10 +907,11 @@ def fit_yaw_loop(flight: Flight, blocks: Sequence[str], delay_s: float, form: st
 
 
 def hold_pieces(flight: Flight) -> list[tuple[Segment, NDArray[np.intp]]]:
+    """The holds that take over from velocity targets (not those that end a track)."""
     return [
         (s, flight.span(s.start_s, s.end_s))
         for s in flight.segments
-        if s.kind == "hold" and s.block != "settle"
+        if s.kind == "hold" and s.block != "settle" and not is_track_block(s.block)
     ]
 
 
@@ -952,6 +964,166 @@ def fit_hold_loop(flight: Flight, loop: VelocityLoop, speed_limit_m_s: float) ->
     return best[0]
 
 
+# -- tracking a moving point ------------------------------------------------------------------
+
+
+TRACK_BLOCK_PREFIX = "track"
+TRACK_FIT_BLOCKS = ("track polyline 0.5", "track trapezoid 0.5")
+
+
+def is_track_block(block: str) -> bool:
+    return block.startswith(TRACK_BLOCK_PREFIX)
+
+
+@dataclass(frozen=True)
+class TrackLoop:
+    """ArduSub's position controller on a stream of moving points (position and velocity,
+    type_mask 1472): it asks `feedforward_gain` times the point's velocity plus
+    `gain_1_s` per metre of error (that correction at most `correction_m_s`) of the
+    velocity loop, the speed asked changing by at most `accel_m_s2`. Between setpoints the
+    point moves on at its velocity; the autopilot acts on each `delay_s` (the velocity
+    loop's) after it was sent."""
+
+    gain_1_s: float
+    correction_m_s: float
+    accel_m_s2: float
+    feedforward_gain: float
+
+    def simulate(
+        self, loop: VelocityLoop, flight: Flight, index: NDArray[np.intp]
+    ) -> tuple[Array, Array]:
+        """North and east position at the samples `index` of `flight`, from the measured
+        position and velocity (all in the slow part) at the first of them."""
+        t = flight.t_s[index]
+        n = len(t)
+        north, east = np.empty(n), np.empty(n)
+        first = int(index[0])
+        state = LoopState(slow_n=float(flight.vn_m_s[first]), slow_e=float(flight.ve_m_s[first]))
+        asked = (state.slow_n, state.slow_e)
+        x, y = float(flight.north_m[first]), float(flight.east_m[first])
+        sent = flight.setpoint_t_s + loop.delay_s  # when the autopilot acts on each
+        j = int(np.searchsorted(sent, t[0], side="right")) - 1
+        for k in range(n):
+            north[k], east[k] = x, y
+            if k + 1 == n:
+                break
+            dt = t[k + 1] - t[k]
+            steps = max(1, math.ceil(dt / TRACK_SUBSTEP_S - 1e-9))
+            h = dt / steps
+            for step in range(steps):
+                now = t[k] + step * h
+                while j + 1 < len(sent) and sent[j + 1] <= now:
+                    j += 1
+                if j < 0:
+                    continue
+                age = now - sent[j]
+                vn, ve = flight.setpoint_track_vn_m_s[j], flight.setpoint_track_ve_m_s[j]
+                point = (
+                    flight.setpoint_hold_n_m[j] + vn * age,
+                    flight.setpoint_hold_e_m[j] + ve * age,
+                )
+                asked = track_demand(self, asked, (vn, ve), (point[0] - x, point[1] - y), h)
+                mean_n, mean_e = velocity_step(state, loop, asked[0], asked[1], h)
+                x += mean_n * h
+                y += mean_e * h
+        return north, east
+
+
+TRACK_SUBSTEP_S = 0.01
+
+
+def track_demand(
+    track: TrackLoop,
+    asked_m_s: tuple[float, float],
+    point_velocity_m_s: tuple[float, float],
+    error_m: tuple[float, float],
+    dt_s: float,
+) -> tuple[float, float]:
+    """The velocity a `TrackLoop` asks for after `dt_s`, from `asked_m_s` (north, east),
+    for a point moving at `point_velocity_m_s` and `error_m` away (point minus vehicle)."""
+    correction_n, correction_e = clamp_norm(
+        track.gain_1_s * error_m[0], track.gain_1_s * error_m[1], track.correction_m_s
+    )
+    want_n = track.feedforward_gain * point_velocity_m_s[0] + correction_n
+    want_e = track.feedforward_gain * point_velocity_m_s[1] + correction_e
+    change_n, change_e = clamp_norm(
+        want_n - asked_m_s[0], want_e - asked_m_s[1], track.accel_m_s2 * dt_s
+    )
+    return asked_m_s[0] + change_n, asked_m_s[1] + change_e
+
+
+def track_pieces(flight: Flight, blocks: Iterable[str]) -> list[Piece]:
+    """Each track block from its first moving point to its end (the final hold included:
+    the controller stays in its tracking form)."""
+    pieces = []
+    for block in blocks:
+        segments = [s for s in flight.block_segments(block) if s.kind == "track"]
+        if segments:
+            end_s = flight.block_segments(block)[-1].end_s
+            pieces.append(Piece(flight.span(segments[0].start_s, end_s), block))
+    return pieces
+
+
+def track_error(
+    flight: Flight, track: TrackLoop, loop: VelocityLoop, pieces: Sequence[Piece]
+) -> Array:
+    """Model minus measured position (north and east stacked, m) over `pieces`."""
+    errors = []
+    for piece in pieces:
+        north, east = track.simulate(loop, flight, piece.index)
+        errors += [north - flight.north_m[piece.index], east - flight.east_m[piece.index]]
+    return np.concatenate(errors) if errors else np.zeros(0)
+
+
+def fit_track_loop(flight: Flight, loop: VelocityLoop, blocks: Sequence[str]) -> TrackLoop:
+    """The `TrackLoop` that best explains the positions over `blocks`."""
+    pieces = track_pieces(flight, blocks)
+
+    def track_of(x: Array) -> TrackLoop:
+        return TrackLoop(math.exp(x[0]), math.exp(x[1]), math.exp(x[2]), float(x[3]))
+
+    def cost(x: Array) -> float:
+        return float(np.sum(np.square(track_error(flight, track_of(x), loop, pieces))))
+
+    start = [math.log(2.0), math.log(1.0), math.log(1.4), 1.2]
+    x, _ = nelder_mead(cost, start, [0.3, 0.3, 0.3, 0.1], 150)
+    return track_of(x)
+
+
+@dataclass(frozen=True)
+class TrackFigures:
+    """How closely the vehicle followed a moving point over one track block, and how
+    closely the fitted model follows the vehicle (m)."""
+
+    block: str
+    fitted: bool
+    behind_point_rms_m: float  # vehicle to the point in force (the autopilot's tracking)
+    behind_point_max_m: float
+    model_rms_m: float  # model to vehicle
+    model_max_m: float
+
+
+def track_figures(flight: Flight, track: TrackLoop, loop: VelocityLoop) -> list[TrackFigures]:
+    figures = []
+    blocks = [b for b in flight.blocks() if is_track_block(b)]
+    for piece in track_pieces(flight, blocks):
+        i = piece.index
+        j = np.maximum(np.searchsorted(flight.setpoint_t_s, flight.t_s[i], side="right") - 1, 0)
+        behind = np.hypot(
+            flight.north_m[i] - flight.setpoint_hold_n_m[j],
+            flight.east_m[i] - flight.setpoint_hold_e_m[j],
+        )
+        north, east = track.simulate(loop, flight, i)
+        model = np.hypot(north - flight.north_m[i], east - flight.east_m[i])
+        figures.append(
+            TrackFigures(
+                piece.label, piece.label in TRACK_FIT_BLOCKS, rms(behind), float(behind.max()),
+                rms(model), float(model.max()),
+            )
+        )  # fmt: skip
+    return figures
+
+
 # -- the whole identification ---------------------------------------------------------------
 
 
@@ -977,6 +1149,8 @@ class Identification:
     errors: dict[str, dict[str, float]]  # block -> figure -> model error
     turn: dict[str, float]
     sines: list[SineFigures] = field(default_factory=list)
+    track: TrackLoop | None = None  # None: the flight has no track blocks
+    tracks: list[TrackFigures] = field(default_factory=list)
 
     def as_json(self) -> dict[str, Any]:
         """Plain data (units in the keys) for vehicle.json."""
@@ -990,6 +1164,8 @@ class Identification:
                 },
                 "yaw_loop_fit_rms_deg_s": self.yaw_loop_rms_deg_s,
                 "hold_loop": self.hold,
+                "track_loop": self.track,
+                "tracks": self.tracks,
                 "surge_steps": [
                     {
                         **asdict(s),
@@ -1084,7 +1260,7 @@ def identify(flight: Flight) -> Identification:
 
     errors: dict[str, dict[str, float]] = {}
     for block in flight.blocks():
-        if block == "settle":
+        if block == "settle" or is_track_block(block):
             continue
         velocity_rms = rms(velocity_error(flight, velocity, velocity_pieces(flight, [block])))
         yaw_rms = math.degrees(rms(yaw_error(flight, yaw, yaw_pieces(flight, [block]))))
@@ -1095,9 +1271,13 @@ def identify(flight: Flight) -> Identification:
         }
     errors["holds"] = {"position_rms_m": rms(hold_error(flight, hold, velocity)), "fitted": 1.0}
     sines = [sine_figures(flight, s, yaw) for s in flight.segments if s.label == "sine"]
+    track, tracks = None, []
+    if any(block in flight.blocks() for block in TRACK_FIT_BLOCKS):
+        track = fit_track_loop(flight, velocity, TRACK_FIT_BLOCKS)
+        tracks = track_figures(flight, track, velocity)
     return Identification(
         surge_steps, yaw_steps, coasts, holds, velocity, yaw, first_rms, second_rms, loop_rms,
-        hold, errors, turn_figures(flight, velocity), sines,
+        hold, errors, turn_figures(flight, velocity), sines, track, tracks,
     )  # fmt: skip
 
 
@@ -1160,6 +1340,15 @@ def table(result: Identification) -> str:
         f"hold loop: position gain {h.position_gain_1_s:.2f} 1/s, top speed "
         f"{h.speed_limit_m_s:g} m/s, acceleration {h.accel_limit_m_s2:.2f} m/s2, integral part "
         f"{'reset' if h.resets_integral else 'kept'}",
+    ]
+    if result.track is not None:
+        k = result.track
+        lines.append(
+            f"track loop (moving points; fitted to {', '.join(TRACK_FIT_BLOCKS)}): gain "
+            f"{k.gain_1_s:.2f} 1/s, correction at most {k.correction_m_s:.2f} m/s, acceleration "
+            f"{k.accel_m_s2:.2f} m/s2, feed-forward gain {k.feedforward_gain:.2f}"
+        )
+    lines += [
         "",
         "surge steps (m/s)      before  at 1 s  at end  1 s/asked  end/asked  delay ms  T ms",
     ]
@@ -1210,6 +1399,14 @@ def table(result: Identification) -> str:
             f"({sine.block}): gain {sine.gain:.3f}, phase {sine.phase_deg:.1f} deg (model "
             f"{sine.model_gain:.3f}, {sine.model_phase_deg:.1f} deg)"
         )
+    if result.tracks:
+        lines.append("tracks (m)                  vehicle behind point RMS  max   model RMS  max")
+        for f in result.tracks:
+            fitted = "fitted" if f.fitted else "predicted"
+            lines.append(
+                f"  {f.block:<24} {f.behind_point_rms_m:14.3f} {f.behind_point_max_m:6.3f}  "
+                f"{f.model_rms_m:9.3f} {f.model_max_m:6.3f}  ({fitted})"
+            )
     lines.append("model error (RMS)    velocity m/s  yaw rate deg/s")
     for block, figures in result.errors.items():
         if block == "holds":
@@ -1259,6 +1456,10 @@ def figure_panels(flight: Flight, result: Identification) -> list[Panel]:
     for block in flight.blocks():
         if block == "settle":
             continue
+        if is_track_block(block):
+            if result.track is not None:
+                panels.append(track_panel(flight, result.track, result.velocity, block))
+            continue
         i = flight.block_span(block)
         t = flight.t_s[i] - flight.t_s[i[0]]
         commanded_surge = np.hypot(wanted_v.vn_m_s[i], wanted_v.ve_m_s[i])
@@ -1306,3 +1507,22 @@ def figure_panels(flight: Flight, result: Identification) -> list[Panel]:
     if lines:
         panels.append(Panel("holds: distance from the hold point", "m", lines))
     return panels
+
+
+def track_panel(flight: Flight, track: TrackLoop, loop: VelocityLoop, block: str) -> Panel:
+    """A track block: the point, the vehicle and the model, north against time and east
+    against time (m, relative to the start)."""
+    i = track_pieces(flight, [block])[0].index
+    t = flight.t_s[i] - flight.t_s[i[0]]
+    j = np.maximum(np.searchsorted(flight.setpoint_t_s, flight.t_s[i], side="right") - 1, 0)
+    north, east = track.simulate(loop, flight, i)
+    n0, e0 = flight.north_m[i[0]], flight.east_m[i[0]]
+    lines = [
+        Line("north: point", "k--", t, flight.setpoint_hold_n_m[j] - n0),
+        Line("north: measured", "C0-", t, flight.north_m[i] - n0),
+        Line("north: model", "C1-", t, north - n0),
+        Line("east: point", "k:", t, flight.setpoint_hold_e_m[j] - e0),
+        Line("east: measured", "C2-", t, flight.east_m[i] - e0),
+        Line("east: model", "C3-", t, east - e0),
+    ]
+    return Panel(f"{block}: position (moving points)", "m", lines)

@@ -159,6 +159,10 @@ def _model(model: Section, current: Section, base: ModelOptions) -> ModelOptions
         position_gain_1_s=positive("position_gain_1_s"),
         position_speed_m_s=positive("position_speed_m_s"),
         position_accel_m_s2=_optional_limit(model, "position_accel_m_s2", base.position_accel_m_s2),
+        track_gain_1_s=positive("track_gain_1_s"),
+        track_correction_m_s=positive("track_correction_m_s"),
+        track_accel_m_s2=_optional_limit(model, "track_accel_m_s2", base.track_accel_m_s2),
+        track_feedforward_gain=at_least_0("track_feedforward_gain"),
         heading_gain_1_s=positive("heading_gain_1_s"),
         heading_rate_rad_s=math.radians(
             model.number("heading_rate_deg_s", math.degrees(base.heading_rate_rad_s), positive=True)

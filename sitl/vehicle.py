@@ -35,10 +35,19 @@ same equations as `guidance.identification`:
   integrating the rate error over `yaw_integral_time_s`; when the rate drops to zero the
   vehicle runs on and comes back to the heading target;
 - both act on a target `velocity_delay_s` / `yaw_delay_s` after it was set;
-- a position target (the hold) asks `position_gain_1_s` per metre of error, at most
+- a position target that takes over from velocity targets (the hold at the end of a
+  surge / yaw-rate flight) asks `position_gain_1_s` per metre of error, at most
   `position_speed_m_s`, of the same velocity loop, starting from the vehicle's velocity
   and changing by at most `position_accel_m_s2`: from 0.38 m/s it overshoots the point by
-  0.29 m and is back within 0.1 m after 3.7 s (a real ArduSub from 0.36 m/s: 0.25 m, 3.4 s).
+  0.29 m and is back within 0.1 m after 3.7 s (a real ArduSub from 0.36 m/s: 0.25 m, 3.4 s);
+- once a moving position target (one with a feed-forward velocity) has been set, the
+  position controller tracks: it asks `track_feedforward_gain` times the target's velocity
+  plus `track_gain_1_s` per metre of error (that correction at most `track_correction_m_s`),
+  the speed asked changing by at most `track_accel_m_s2`; it stays in this form, also when
+  the point stops, until velocity targets are set again. ArduSub re-initialises its
+  position controller when GUIDED changes from velocity to position targets, and follows a
+  stream of position + velocity targets much more tightly than that first hold
+  (docs/vehicle.md: the tracking figures).
 
 With the ideal options and a velocity target held over a step the motion is integrated in
 closed form (`guidance.kinematics.propagate` for eq 2), so the result does not depend on how
@@ -81,6 +90,10 @@ class ModelOptions:
     position_speed_m_s: float = 0.5  # position controller: top speed (WPNAV_SPEED)
     position_accel_m_s2: float = math.inf  # position controller: the speed it asks changes
     # by at most this (from the vehicle's velocity when a position target takes over)
+    track_gain_1_s: float = 1.0  # tracking a moving point: speed per metre of error
+    track_correction_m_s: float = 0.5  # tracking: the error's share of the speed, at most
+    track_accel_m_s2: float = math.inf  # tracking: the speed asked changes by at most this
+    track_feedforward_gain: float = 1.0  # tracking: share of the point's velocity asked
     heading_gain_1_s: float = 2.0  # heading controller: yaw rate per radian of error
     heading_rate_rad_s: float = math.radians(60.0)  # heading controller: default slew
     velocity_timeout_s: float = 3.0  # velocity targets are zeroed after this
@@ -111,17 +124,21 @@ class ModelOptions:
 
 ARDUSUB_IDENTIFIED: dict[str, float] = {
     "velocity_delay_s": 0.022,
-    "velocity_fast_gain": 0.586,
-    "surge_lag_s": 0.005,
-    "velocity_integral_time_s": 13.6,
-    "yaw_delay_s": 0.043,
-    "yaw_heading_gain_1_s": 1.44,
-    "yaw_fast_gain": 0.533,
-    "yaw_rate_lag_s": 0.145,
-    "yaw_integral_time_s": 17.5,
-    "position_gain_1_s": 1.93,
+    "velocity_fast_gain": 0.583,
+    "surge_lag_s": 0.008,
+    "velocity_integral_time_s": 15.3,
+    "yaw_delay_s": 0.039,
+    "yaw_heading_gain_1_s": 1.69,
+    "yaw_fast_gain": 0.495,
+    "yaw_rate_lag_s": 0.126,
+    "yaw_integral_time_s": 20.0,
+    "position_gain_1_s": 1.85,
     "position_speed_m_s": 0.5,
-    "position_accel_m_s2": 0.31,
+    "position_accel_m_s2": 0.29,
+    "track_gain_1_s": 2.48,
+    "track_correction_m_s": 1.20,
+    "track_accel_m_s2": 1.53,
+    "track_feedforward_gain": 1.22,
 }
 """`ModelOptions.ardusub()`: measured on ArduSub 4.7-dev SITL, frame vectored, at the surface
 (`benchmarks/ardusub_identify.py`; the table and the fit's errors are in docs/vehicle.md)."""
@@ -235,6 +252,7 @@ class VehicleModel:
         self.asked_n_m_s = 0.0  # what the position controller asks (its acceleration limit)
         self.asked_e_m_s = 0.0
         self.horizontal: HorizontalTarget = PositionTarget(pose.x_m, pose.y_m)
+        self.tracking = False  # the position controller follows moving points (module doc)
         self.yaw: YawTarget = HOLD_YAW
         self.velocity_expires_s: float | None = None
         self.active = False
@@ -278,6 +296,8 @@ class VehicleModel:
             self.horizontal, PositionTarget
         ):
             self._start_position_control()
+        if isinstance(horizontal, PositionTarget):
+            self.tracking = self.tracking or bool(horizontal.north_m_s or horizontal.east_m_s)
         self.horizontal = horizontal
         self.vertical = vertical
         self.velocity_expires_s = expires_s
@@ -289,6 +309,7 @@ class VehicleModel:
         if not isinstance(self.horizontal, PositionTarget):
             self._start_position_control()
         self.horizontal = PositionTarget(self.pose.x_m, self.pose.y_m)
+        self.tracking = False
         self.yaw = HOLD_YAW
         self.heading_target_rad = self.pose.yaw_rad
         self.vertical = DepthTarget(self.down_m)
@@ -297,6 +318,7 @@ class VehicleModel:
     def _start_position_control(self) -> None:
         """The position controller takes over from where the vehicle is going."""
         self.asked_n_m_s, self.asked_e_m_s = self.ground_velocity_m_s
+        self.tracking = False
 
     def set_active(self, active: bool) -> None:
         """An inactive vehicle (disarmed, or not in GUIDED) does not move at all."""
@@ -467,21 +489,27 @@ class VehicleModel:
         elif isinstance(target, BodyVelocityTarget):
             vn, ve = _body_to_ne(target.forward_m_s, target.right_m_s, self.pose.yaw_rad)
         else:
-            # P law on the position error with the target's own velocity fed forward, its
-            # changes limited, and the current cancelled, as an integrating position
-            # controller settles to.
-            want_n, want_e = _clamp_norm(
-                target.north_m_s + opts.position_gain_1_s * (target.north_m - self.pose.x_m),
-                target.east_m_s + opts.position_gain_1_s * (target.east_m - self.pose.y_m),
-                opts.position_speed_m_s,
+            # P law on the position error (bounded) with the target's own velocity fed
+            # forward, its changes limited, and the current cancelled, as an integrating
+            # position controller settles to; the take-over form or the tracking one.
+            if self.tracking:
+                gain, limit = opts.track_gain_1_s, opts.track_correction_m_s
+                feedforward, accel = opts.track_feedforward_gain, opts.track_accel_m_s2
+            else:
+                gain, limit = opts.position_gain_1_s, opts.position_speed_m_s
+                feedforward, accel = 1.0, opts.position_accel_m_s2
+            correction_n, correction_e = _clamp_norm(
+                gain * (target.north_m - self.pose.x_m),
+                gain * (target.east_m - self.pose.y_m),
+                limit,
             )
-            if math.isinf(opts.position_accel_m_s2):
+            want_n = feedforward * target.north_m_s + correction_n
+            want_e = feedforward * target.east_m_s + correction_e
+            if math.isinf(accel):
                 self.asked_n_m_s, self.asked_e_m_s = want_n, want_e
             else:
                 change_n, change_e = _clamp_norm(
-                    want_n - self.asked_n_m_s,
-                    want_e - self.asked_e_m_s,
-                    opts.position_accel_m_s2 * dt_s,
+                    want_n - self.asked_n_m_s, want_e - self.asked_e_m_s, accel * dt_s
                 )
                 self.asked_n_m_s += change_n
                 self.asked_e_m_s += change_e

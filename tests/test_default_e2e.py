@@ -1,13 +1,13 @@
 """The shipped default (the extended controller, fully actuated: moving position targets)
 on the stub's identified ArduSub vehicle: the paper's two scenarios at 0.5 m/s flown to done
-within tolerance with smooth yaw-rate commands, judged from the stub's own logs.
-
-The stub answers a moving position target with its hold model (docs/vehicle.md): that
-response was not identified on the real autopilot, and the stub's cross-track figures for
-this form (printed) are 2-5x the real ArduSub's (tests/ardusub); they are not asserted here."""
+within tolerance and held, with the real-autopilot tier's figures (tests/ardusub), judged
+from the stub's own logs: RMS cross-track from 5 s after tracking starts to the reference
+end <= 0.10 m, max <= 0.25 m, p95 per-tick |change of the yaw-rate command| <= 0.15 rad/s,
+within 0.1 m of the last waypoint for 10 s after done."""
 
 from __future__ import annotations
 
+import asyncio
 import itertools
 import math
 from pathlib import Path
@@ -20,6 +20,7 @@ from guidance.scenario import load_scenario
 DEFAULT = '[controller]\nname = "extended"\n[controller.extended]\nfully_actuated = true\n'
 TRACK_MASK = 1472
 FROM_S = 5.0
+HOLD_S = 10.0
 
 
 def cross_track_m(x: float, y: float, waypoints: list[tuple[float, float]]) -> float:
@@ -41,21 +42,32 @@ async def test_the_default_tracks_the_papers_scenarios_on_the_identified_vehicle
         await f.pilot.engage()
         await f.service.wait_log("ready -> tracking")
         await f.service.wait_log("mission done (within tolerance)", timeout_s=150.0)
+        await asyncio.sleep(HOLD_S + 0.5)
         setpoints, track = f.setpoints(), f.track()
     flown = [r for r in setpoints if r["type_mask"] == TRACK_MASK and r.get("accepted", True)]
-    assert len(flown) > 100, "the default sends moving position targets"
-    t0, t_end = flown[0]["t_s"], flown[-1]["t_s"]
+    moving = [r for r in flown if r["vx"] or r["vy"]]  # the tracking targets, not the holds
+    assert len(moving) > 100, "the default sends moving position targets"
+    t0, t_end = moving[0]["t_s"], moving[-1]["t_s"]
     window = [
         cross_track_m(p["x_m"], p["y_m"], waypoints)
         for p in track
         if t0 + FROM_S <= p["t_s"] <= t_end
     ]
     rms_m = math.sqrt(sum(d * d for d in window) / len(window))
-    steps = sorted(abs(b["yaw_rate"] - a["yaw_rate"]) for a, b in itertools.pairwise(flown))
+    steps = sorted(abs(b["yaw_rate"] - a["yaw_rate"]) for a, b in itertools.pairwise(moving))
     p95 = steps[int(0.95 * len(steps))]
+    done_s = next(r["t_s"] for r in flown if r["t_s"] > t_end)  # the end hold begins
+    last = waypoints[-1]
+    hold = [
+        math.hypot(p["x_m"] - last[0], p["y_m"] - last[1])
+        for p in track
+        if done_s <= p["t_s"] <= done_s + HOLD_S
+    ]
     print(
-        f"default on the identified stub, {scenario}: RMS {rms_m:.3f} m, "
-        f"max {max(window):.3f} m, p95 |dr| {p95:.3f} rad/s"
+        f"default on the identified stub, {scenario}: RMS {rms_m:.3f} m, max {max(window):.3f}"
+        f" m, p95 |dr| {p95:.3f} rad/s, mission {done_s - t0:.1f} s, hold max {max(hold):.3f} m"
     )
+    assert rms_m <= 0.10
+    assert max(window) <= 0.25
     assert p95 <= 0.15
-    assert max(window) < 1.0
+    assert hold and max(hold) <= 0.10

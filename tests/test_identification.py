@@ -273,3 +273,61 @@ def test_the_stubs_hold_overshoots_and_comes_back_as_the_identified_hold() -> No
     assert np.array(distance) == pytest.approx(np.abs(north - start[0]), abs=0.01)
     assert 0.05 < max(distance) < 0.3  # it overshoots the point
     assert distance[-1] < 0.05  # and comes back
+
+
+TRACK = ident.TrackLoop(gain_1_s=2.2, correction_m_s=1.0, accel_m_s2=1.4, feedforward_gain=1.3)
+
+
+def stub_track_flight(block: str) -> ident.Flight:
+    """The stub's vehicle (the `VELOCITY` loop, no delay, and `TRACK`) following a point
+    that moves north at 0.5 m/s for 6 s, then east at 0.5 m/s for 6 s, then rests; sampled
+    at 50 Hz, the setpoints 5 ms after each sample."""
+    options = ModelOptions(
+        velocity_fast_gain=VELOCITY.fast_gain, surge_lag_s=VELOCITY.fast_lag_s,
+        velocity_integral_time_s=VELOCITY.integral_time_s, track_gain_1_s=TRACK.gain_1_s,
+        track_correction_m_s=TRACK.correction_m_s, track_accel_m_s2=TRACK.accel_m_s2,
+        track_feedforward_gain=TRACK.feedforward_gain,
+    )  # fmt: skip
+    model = stub(options)
+    t = np.arange(0.0, 16.0, 1.0 / RATE_HZ)
+    samples, rows = [], []
+    for now in t:
+        samples.append((model.pose.x_m, model.pose.y_m, *model.ground_velocity_m_s))
+        model.advance(0.005)
+        sent = now + 0.005
+        if sent < 6.0:
+            point = (0.5 * sent, 0.0, 0.5, 0.0)
+        elif sent < 12.0:
+            point = (3.0, 0.5 * (sent - 6.0), 0.0, 0.5)
+        else:
+            point = (3.0, 3.0, 0.0, 0.0)
+        model.set_targets(PositionTarget(*point), YawRateTarget(0.0))
+        rows.append((sent, *point))
+        model.advance(1.0 / RATE_HZ - 0.005)
+    s, r = np.array(samples), np.array(rows)
+    return ident.Flight(
+        t_s=t, north_m=s[:, 0], east_m=s[:, 1], vn_m_s=s[:, 2], ve_m_s=s[:, 3],
+        yaw_rad=np.zeros_like(t), yaw_rate_rad_s=np.zeros_like(t), setpoint_t_s=r[:, 0],
+        setpoint_kind=np.full_like(t, ident.TRACK), setpoint_surge_m_s=np.zeros_like(t),
+        setpoint_yaw_rate_rad_s=np.zeros_like(t), setpoint_hold_n_m=r[:, 1],
+        setpoint_hold_e_m=r[:, 2],
+        segments=(ident.Segment(block, "track", "track", 0.0, 16.0),),
+        setpoint_track_vn_m_s=r[:, 3], setpoint_track_ve_m_s=r[:, 4],
+    )  # fmt: skip
+
+
+def test_the_stub_follows_moving_points_as_the_identified_track_loop() -> None:
+    flight = stub_track_flight("track polyline 0.5")
+    loop = ident.VelocityLoop(
+        0.0, VELOCITY.fast_gain, VELOCITY.fast_lag_s, VELOCITY.integral_time_s
+    )
+    piece = ident.track_pieces(flight, ["track polyline 0.5"])
+    modelled = ident.track_error(flight, TRACK, loop, piece)
+    assert ident.rms(modelled) < 0.002
+    # The vehicle lags the point on the legs and cuts the corner: it does not sit on it.
+    figures = ident.track_figures(flight, TRACK, loop)
+    assert figures[0].behind_point_max_m > 0.05
+    # Fitted from a start away from the truth, the loop explains the flight as well.
+    fitted = ident.fit_track_loop(flight, loop, ["track polyline 0.5"])
+    assert ident.rms(ident.track_error(flight, fitted, loop, piece)) < 0.005
+    assert fitted.gain_1_s == pytest.approx(TRACK.gain_1_s, rel=0.15)

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from harness import REPO, Service, Telemetry
+from harness import REPO, FlightResult, Service, Telemetry
 
 from guidance.ardusub_pilot import MODE_POSHOLD, Pilot
 from guidance.ardusub_sitl import ArduSubSitl, sitl_from_environment
@@ -44,6 +44,13 @@ def pilot(sitl: ArduSubSitl) -> Iterator[Pilot]:
         ready_s = time.monotonic() - started
         print(f"\nArduSub SITL ready in {ready_s:.1f} s (boot at {BOOT_SPEEDUP:g}x)")
         yield ground_station
+
+
+@pytest.fixture(scope="session")
+def flown() -> dict[str, FlightResult]:
+    """Flights of the session by name, kept for the tests that compare them with others
+    (a test that finds its flight missing flies it itself)."""
+    return {}
 
 
 @pytest.fixture()

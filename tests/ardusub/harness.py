@@ -46,6 +46,15 @@ class Placed:
 
     waypoints_m: tuple[tuple[float, float], ...]
     start_m: tuple[float, float]
+    yaw_rad: float = 0.0
+    scenario_start_m: tuple[float, float] = (0.0, 0.0)
+
+    def to_scenario(self, north_m: float, east_m: float) -> tuple[float, float]:
+        """A point of the vehicle's frame in the scenario's own (the paper's) frame."""
+        dn, de = north_m - self.start_m[0], east_m - self.start_m[1]
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        x0, y0 = self.scenario_start_m
+        return x0 + c * dn + s * de, y0 - s * dn + c * de
 
 
 def place(name: str, pose: PoseSample, depths_m: Sequence[float] | None = None) -> Placed:
@@ -55,7 +64,7 @@ def place(name: str, pose: PoseSample, depths_m: Sequence[float] | None = None) 
         (pose.north_m + c * (x - x0) - s * (y - y0), pose.east_m + s * (x - x0) + c * (y - y0))
         for x, y in waypoints
     )
-    return Placed(moved, (pose.north_m, pose.east_m))
+    return Placed(moved, (pose.north_m, pose.east_m), pose.yaw_rad, (x0, y0))
 
 
 def segment_distance(
@@ -192,6 +201,7 @@ class FlightResult:
     final_error_m: float = math.nan
     mission_time_s: float = math.nan
     waypoints: tuple[tuple[float, float], ...] = ()
+    placed: Placed | None = None
     track: list[PoseSample] = field(default_factory=list)
     setpoints: list[tuple[float, dict[str, Any]]] = field(default_factory=list)
 
@@ -337,7 +347,7 @@ def fly(
     """Fly `scenario` at `speed_m_s` with the service already running; hand the vehicle
     back (POSHOLD) after `hold_s` of the end hold."""
     placed = place(scenario, pilot.pose(), depths_m)
-    result = FlightResult(name)
+    result = FlightResult(name, placed=placed)
     since, result.tracking_s = engage(pilot, telemetry, placed.waypoints_m, speed_m_s, depths_m)
     result.done_s = wait_state(telemetry, "done", since, timeout_s)
     done_events = [
@@ -352,7 +362,30 @@ def fly(
         (t, msg) for t, msg in telemetry.of("setpoint", result.tracking_s) if t <= result.done_s
     ]
     measure(result, placed.waypoints_m, pilot.track_since(result.tracking_s), hold_s)
+    save_flight(result)
     return result
+
+
+FLIGHTS = REPO / "out" / "ardusub" / "flights"
+
+
+def save_flight(result: FlightResult) -> None:
+    """The flight's poses and the service's setpoints, for a look afterwards:
+    out/ardusub/flights/NAME.json."""
+    FLIGHTS.mkdir(parents=True, exist_ok=True)
+    record = {
+        "name": result.name,
+        "tracking_s": result.tracking_s,
+        "done_s": result.done_s,
+        "waypoints_m": result.waypoints,
+        "track": [
+            [p.t_s, p.boot_s, p.north_m, p.east_m, p.down_m, p.vn_m_s, p.ve_m_s, p.yaw_rad,
+             p.yaw_rate_rad_s]
+            for p in result.track
+        ],
+        "setpoints": [[t, msg] for t, msg in result.setpoints],
+    }  # fmt: skip
+    (FLIGHTS / f"{result.name.replace(' ', '-')}.json").write_text(json.dumps(record))
 
 
 def depth_errors_m(result: FlightResult, depths_m: Sequence[float]) -> list[float]:
@@ -375,3 +408,69 @@ def depth_errors_m(result: FlightResult, depths_m: Sequence[float]) -> list[floa
         expected = depths_m[leg] + (depths_m[leg + 1] - depths_m[leg]) * fraction
         errors.append(abs(p.down_m - expected))
     return errors
+
+
+def scenario_track(result: FlightResult) -> tuple[list[float], list[tuple[float, float]]]:
+    """The flight's poses from tracking start to done: (seconds since tracking started,
+    position in the scenario's own frame)."""
+    assert result.placed is not None
+    times, points = [], []
+    for p in result.track:
+        if result.tracking_s <= p.t_s <= result.done_s:
+            times.append(p.t_s - result.tracking_s)
+            points.append(result.placed.to_scenario(p.north_m, p.east_m))
+    return times, points
+
+
+def track_difference_m(first: FlightResult, second: FlightResult) -> list[float]:
+    """Distance between two flights of one scenario at the same time since tracking began
+    (`second` interpolated at `first`'s poses), up to the earlier of their ends."""
+    t1, p1 = scenario_track(first)
+    t2, p2 = scenario_track(second)
+    differences = []
+    j = 0
+    for t, (x, y) in zip(t1, p1, strict=True):
+        if t > t2[-1]:
+            break
+        while j + 1 < len(t2) and t2[j + 1] < t:
+            j += 1
+        if j + 1 == len(t2):
+            break
+        f = (t - t2[j]) / (t2[j + 1] - t2[j]) if t2[j + 1] > t2[j] else 0.0
+        xs = p2[j][0] + f * (p2[j + 1][0] - p2[j][0])
+        ys = p2[j][1] + f * (p2[j + 1][1] - p2[j][1])
+        differences.append(math.hypot(x - xs, y - ys))
+    return differences
+
+
+class StubAutopilot:
+    """The project's SITL stub (`python -m sitl`, its default vehicle: the one identified on
+    a real ArduSub) on two TCP ports of its own: `serial1` for the service, `serial2` for
+    the pilot, as the real SITL's."""
+
+    def __init__(self, workdir: Path, name: str = "stub") -> None:
+        self.serial1, self.serial2 = free_tcp_port(), free_tcp_port()
+        self.log_path = workdir / f"{name}.log"
+        self._log = self.log_path.open("w")
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "sitl", "--link", f"tcpin:127.0.0.1:{self.serial1}",
+             "--link", f"tcpin:127.0.0.1:{self.serial2}"],
+            stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO,
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        )  # fmt: skip
+        deadline = time.monotonic() + 20.0
+        while "sitl: ready" not in self.log_path.read_text():
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                raise AssertionError(f"the stub did not start: {self.log_path.read_text()}")
+            time.sleep(0.05)
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(10.0)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._log.close()

@@ -44,10 +44,15 @@ def assert_tracking_figures(result: FlightResult) -> None:
     [("polyline", 0.5), ("polyline", 0.25), ("trapezoid", 0.5), ("trapezoid", 0.25)],
 )
 def test_the_shipped_default_tracks_the_paper_scenarios(
-    pilot: Pilot, service_factory: type, scenario: str, speed_m_s: float
+    pilot: Pilot,
+    service_factory: type,
+    flown: dict[str, FlightResult],
+    scenario: str,
+    speed_m_s: float,
 ) -> None:
     service, telemetry = service_factory.start()
     result = fly(pilot, telemetry, f"default {scenario} {speed_m_s}", scenario, speed_m_s)
+    flown[result.name] = result
     record_figures(f"default, {scenario}, U {speed_m_s}", figures(result))
     assert_tracking_figures(result)
     # The pilot's ground station (system 255) is heard all along: normal traffic, no warning.
