@@ -123,22 +123,22 @@ class ModelOptions:
 
 
 ARDUSUB_IDENTIFIED: dict[str, float] = {
-    "velocity_delay_s": 0.022,
-    "velocity_fast_gain": 0.583,
+    "velocity_delay_s": 0.018,
+    "velocity_fast_gain": 0.578,
     "surge_lag_s": 0.008,
-    "velocity_integral_time_s": 15.3,
-    "yaw_delay_s": 0.039,
-    "yaw_heading_gain_1_s": 1.69,
-    "yaw_fast_gain": 0.495,
-    "yaw_rate_lag_s": 0.126,
-    "yaw_integral_time_s": 20.0,
-    "position_gain_1_s": 1.85,
+    "velocity_integral_time_s": 15.0,
+    "yaw_delay_s": 0.040,
+    "yaw_heading_gain_1_s": 1.61,
+    "yaw_fast_gain": 0.503,
+    "yaw_rate_lag_s": 0.132,
+    "yaw_integral_time_s": 19.0,
+    "position_gain_1_s": 1.97,
     "position_speed_m_s": 0.5,
     "position_accel_m_s2": 0.29,
-    "track_gain_1_s": 2.48,
-    "track_correction_m_s": 1.20,
-    "track_accel_m_s2": 1.53,
-    "track_feedforward_gain": 1.22,
+    "track_gain_1_s": 2.25,
+    "track_correction_m_s": 0.64,
+    "track_accel_m_s2": 0.47,
+    "track_feedforward_gain": 1.32,
 }
 """`ModelOptions.ardusub()`: measured on ArduSub 4.7-dev SITL, frame vectored, at the surface
 (`benchmarks/ardusub_identify.py`; the table and the fit's errors are in docs/vehicle.md)."""
