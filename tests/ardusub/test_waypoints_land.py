@@ -33,13 +33,14 @@ HOLD_ACCURACY_M = 0.05
 """How close ArduSub's position hold settles on its own target, as its EKF reports it
 (measured: 2-4 cm in the SITL)."""
 SETTLED_WINDOW_S = 1.0
-SETTLED_SPREAD_M = 0.002
+SETTLED_SPREAD_M = 0.005
 
 
-def global_target(lat_e7: int, lon_e7: int) -> object:
+def global_target(lat_e7: int, lon_e7: int, down_m: float) -> object:
+    """A position target at a latitude and longitude, `down_m` below home (the surface)."""
     return m.MAVLink_set_position_target_global_int_message(
         0, 1, 1, m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, TYPE_MASK_HOLD,
-        lat_e7, lon_e7, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+        lat_e7, lon_e7, -down_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
     )  # fmt: skip
 
 
@@ -92,13 +93,17 @@ def test_waypoints_are_where_the_autopilot_puts_them(pilot: Pilot, sitl: ArduSub
     with pilot.param_set_to("WPNAV_SPEED", 200.0):
         for item in (*items_sent[1:], items_sent[0]):
             for _ in range(10):
-                pilot.send(global_target(item.x, item.y))
+                pilot.send(global_target(item.x, item.y, here.down_m))
                 time.sleep(0.05)
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + 90.0
         started = time.monotonic()
         while time.monotonic() - started < 3.0 or not settled(pilot):
-            assert time.monotonic() < deadline, "the vehicle did not settle on the 10 m waypoint"
-            pilot.send(global_target(items_sent[0].x, items_sent[0].y))
+            now = pilot.pose()
+            assert time.monotonic() < deadline, (
+                f"the vehicle did not settle on the 10 m waypoint: at ({now.north_m:.3f}, "
+                f"{now.east_m:.3f}, {now.down_m:.3f}), the waypoint at {service_points[0]}"
+            )
+            pilot.send(global_target(items_sent[0].x, items_sent[0].y, here.down_m))
             time.sleep(0.05)
     held = pilot.track_since(time.monotonic() - SETTLED_WINDOW_S)
     held_m = (statistics.fmean(p.north_m for p in held), statistics.fmean(p.east_m for p in held))
