@@ -13,12 +13,15 @@ skipping it and saying so; `flight` extracts one vehicle's track, mission and co
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Self
+from typing import BinaryIO, NoReturn, Self
 
 from guidance import telemetry_schema
 from guidance.telemetry_client import TelemetrySample
@@ -51,16 +54,23 @@ def sample_record(sample: TelemetrySample) -> dict[str, object]:
 
 
 class RecordingWriter:
-    """Writes a recording, one flushed line per sample, so a killed recorder loses at most
-    the line it was writing. Refuses to replace an existing file unless `overwrite`."""
+    """Writes a recording in whole lines, each batch with one unbuffered write, so a killed
+    recorder leaves every line it wrote complete except perhaps the one being written.
+
+    A write that fails (disk full, file-size limit) cuts the file back to its last whole
+    line, closes it and raises one `RecordingError` saying what happened; later writes are
+    refused the same way. Refuses to replace an existing file unless `overwrite`."""
 
     def __init__(self, path: str | Path, prefix: str, *, overwrite: bool = False) -> None:
         self.path = Path(path)
         self.count = 0
+        self._size_bytes = 0  # the whole lines written so far
+        self._failed: str | None = None
         try:
-            # Held open across writes; closed by close() / the context manager.
-            self._file: IO[str] = open(  # noqa: SIM115
-                self.path, "w" if overwrite else "x", encoding="utf-8"
+            # Unbuffered: each write goes to the file as it is made. Held open across writes;
+            # closed by close() / the context manager.
+            self._file: BinaryIO = open(  # noqa: SIM115
+                self.path, "wb" if overwrite else "xb", buffering=0
             )
         except FileExistsError:
             raise RecordingError(path, "file exists (use --force to replace it)") from None
@@ -73,18 +83,51 @@ class RecordingWriter:
             "prefix": prefix,
             "started_unix_s": time.time(),
         }
-        self._write_line(header)
+        self._write_lines([header])
 
-    def _write_line(self, record: dict[str, object]) -> None:
-        self._file.write(json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n")
-        self._file.flush()
+    @staticmethod
+    def _line(record: dict[str, object]) -> bytes:
+        return (json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n").encode()
+
+    def _write_lines(self, records: list[dict[str, object]]) -> None:
+        if self._failed is not None:
+            raise RecordingError(self.path, self._failed)
+        data = b"".join(self._line(record) for record in records)
+        rest = memoryview(data)
+        try:
+            while rest:
+                written = self._file.write(rest)
+                if not written:
+                    raise OSError(errno.EIO, "the file took no more bytes")
+                rest = rest[written:]
+        except OSError as exc:
+            self._fail(exc)
+        self._size_bytes += len(data)
+
+    def _fail(self, exc: OSError) -> NoReturn:
+        """Cut the file back to its last whole line, close it and raise the one error."""
+        with contextlib.suppress(OSError):
+            self._file.truncate(self._size_bytes)
+        with contextlib.suppress(OSError):
+            self._file.close()
+        why = exc.strerror or type(exc).__name__
+        self._failed = (
+            f"cannot write: {why}; recording stopped after {self.count} samples "
+            "(the file keeps every whole line written)"
+        )
+        raise RecordingError(self.path, self._failed) from None
 
     def write(self, sample: TelemetrySample) -> None:
-        self._write_line(sample_record(sample))
-        self.count += 1
+        self.write_all([sample])
+
+    def write_all(self, samples: Sequence[TelemetrySample]) -> None:
+        """Write `samples` as one batch of lines (RecordingError if the file cannot take it)."""
+        self._write_lines([sample_record(sample) for sample in samples])
+        self.count += len(samples)
 
     def close(self) -> None:
-        self._file.close()
+        with contextlib.suppress(OSError):
+            self._file.close()
 
     def __enter__(self) -> Self:
         return self

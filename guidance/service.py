@@ -75,6 +75,7 @@ class Counters:
     setpoints_sent: int = 0
     poses_used: int = 0
     poses_rejected: int = 0
+    faults: int = 0  # times the service entered `fault`
     # Messages from another autopilot, or from another system that sent no HEARTBEAT yet.
     foreign_messages: int = 0
     # Messages from ground stations and the vehicle's other components: normal traffic.
@@ -94,6 +95,17 @@ class Counters:
         return (
             self.bad_frames + self.unknown_messages + self.unsigned_rejected + self.bad_signatures
         )
+
+
+def final_line(reason: str, counters: Counters, last_fault: str | None, zero_sent: bool) -> str:
+    """The last line the service logs, however it stops: why, the headline counts, the
+    reason of its last fault (null if none), and every counter as JSON at the end."""
+    c = counters
+    return (
+        f"guidance stopped: reason={json.dumps(reason)} poses={c.poses_used} "
+        f"setpoints={c.setpoints_sent} faults={c.faults} last_fault={json.dumps(last_fault)} "
+        f"zero_sent={json.dumps(zero_sent)} counters {json.dumps(asdict(c), sort_keys=True)}"
+    )
 
 
 class SenderKind(StrEnum):
@@ -180,6 +192,11 @@ class GuidanceService:
         self.counters = Counters()
         self.state = State.WAITING_FOR_AUTOPILOT
         self.fault_reason = ""
+        self.last_fault: str | None = None  # why the service last entered `fault`
+        # Why it stopped: set by whoever sets the stop event (a signal's name), or a crash.
+        self.stop_reason = "stop requested"
+        self.crashed = False
+        self._stop: asyncio.Event | None = None
         self.controller: Controller = make_controller(
             config.controller.name,
             config.controller.gains,
@@ -236,7 +253,8 @@ class GuidanceService:
     # ------------------------------------------------------------------ life cycle
 
     async def run(self, stop: asyncio.Event) -> None:
-        """Fly until `stop` is set; then send zero setpoints and close everything."""
+        """Fly until `stop` is set (or a task or timer of the service raises: `crashed`);
+        then send zero setpoints, close everything and log the final line."""
         log.info(
             "starting: controller %s (%s), U %.2f m/s, link %s",
             self.config.controller.name,
@@ -245,6 +263,7 @@ class GuidanceService:
             self.config.autopilot.link,
         )
         self._event("state", f"service started, {self.state}", state=str(self.state))
+        self._stop = stop
         self._tasks = [
             asyncio.create_task(self._link_task(), name="link"),
             asyncio.create_task(self._supervise_task(), name="supervise"),
@@ -252,6 +271,8 @@ class GuidanceService:
             asyncio.create_task(self._mission_task(), name="mission"),
             asyncio.create_task(self._watchdog_task(), name="watchdog"),
         ]
+        for task in self._tasks:
+            task.add_done_callback(self._on_task_done)
         self.notifier.ready()
         self.notifier.status(str(self.state))
         try:
@@ -264,24 +285,62 @@ class GuidanceService:
         was_engaged = self.state in ENGAGED_STATES or self.mode == ardusub.MODE_GUIDED
         self._cancel_timers()
         if was_engaged:
-            for _ in range(3):
-                self._send_command(ZERO_COMMAND, "shutdown")
+            try:
+                for _ in range(3):
+                    self._send_command(ZERO_COMMAND, "shutdown")
+            except Exception as exc:  # still close everything and say why it stopped
+                self._crash("shutdown", exc)
         for task in self._tasks:
             task.cancel()
         for task in self._tasks:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await task
-        self._event("state", "service stopped", state="stopped")
-        log.info("stopped (zero setpoint sent: %s)", was_engaged)
+        self._event("state", "service stopped", state="stopped", reason=self.stop_reason)
         self._count_link_noise()
         counters = asdict(self.counters)
-        log.info("counters %s", json.dumps(counters, sort_keys=True))
         self._event("counters", "what the service saw and did", **counters)
+        if self.telemetry is not None:
+            # The last state sample says why it stopped and what it did, as the last log line.
+            final = {
+                **self._state_payload(self.last_pose),
+                "state": "stopped",
+                "fault": None,
+                "surge_m_s": self.last_command.surge_m_s,  # what was left on the wire
+                "yaw_rate_rad_s": self.last_command.yaw_rate_rad_s,
+                "stop_reason": self.stop_reason,
+                "last_fault": self.last_fault,
+                "counters": counters,
+            }
+            self.telemetry.last_state(final)
         if self.link is not None:
             self.link.close()
         if self.telemetry is not None:
             self.telemetry.close()
         self.notifier.close()
+        level = logging.ERROR if self.crashed else logging.INFO
+        log.log(
+            level, "%s", final_line(self.stop_reason, self.counters, self.last_fault, was_engaged)
+        )
+
+    def _on_task_done(self, task: asyncio.Task[None]) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            self._crash(f"the {task.get_name()} task", task.exception())
+
+    def _guarded(self, where: str, callback: Callable[[], None]) -> None:
+        """Run a timer's callback; an exception in it stops the service as a crash."""
+        try:
+            callback()
+        except Exception as exc:
+            self._crash(where, exc)
+
+    def _crash(self, where: str, exc: BaseException | None) -> None:
+        """A bug: log it with its traceback and stop (zero is commanded on the way out)."""
+        log.error("crash in %s: %r; stopping", where, exc, exc_info=exc)
+        if not self.crashed:
+            self.crashed = True
+            self.stop_reason = f"crash in {where}: {type(exc).__name__}: {exc}"
+        if self._stop is not None:
+            self._stop.set()
 
     def request_mission_download(self) -> None:
         """Re-download the mission (SIGHUP)."""
@@ -687,6 +746,9 @@ class GuidanceService:
             self._record_progress()
         self.state = new
         reason = self.fault_reason if new is State.FAULT else ""
+        if new is State.FAULT:
+            self.counters.faults += 1
+            self.last_fault = reason
         log.info("state %s -> %s%s", previous, new, f" ({reason})" if reason else "")
         self._event(
             "state", f"{previous} -> {new}", state=str(new), previous=str(previous), reason=reason
@@ -777,7 +839,7 @@ class GuidanceService:
             self._resend_timer.cancel()
         loop = asyncio.get_running_loop()
         self._resend_timer = loop.call_at(
-            loop.time() + _RESEND_FRACTION * self._period_s, self._resend
+            loop.time() + _RESEND_FRACTION * self._period_s, self._guarded, "resend", self._resend
         )
 
     def _resend(self) -> None:
@@ -794,7 +856,10 @@ class GuidanceService:
             self._pose_timer.cancel()
         loop = asyncio.get_running_loop()
         self._pose_timer = loop.call_at(
-            loop.time() + self.config.loop.pose_timeout_s, self._pose_timeout
+            loop.time() + self.config.loop.pose_timeout_s,
+            self._guarded,
+            "pose timeout",
+            self._pose_timeout,
         )
 
     def _pose_timeout(self) -> None:

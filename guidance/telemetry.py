@@ -224,6 +224,10 @@ class Telemetry:
         if self._session is not None and self._state_limiter.due(now_s):
             self._publish("state", build())
 
+    def last_state(self, payload: dict[str, object]) -> None:
+        """Publish the service's final state sample (state `stopped`) now, whatever the rate."""
+        self._publish("state", payload)
+
     def setpoint(self, payload: dict[str, object]) -> None:
         """Publish a command sent to the autopilot (every one)."""
         self._publish("setpoint", payload)
@@ -263,14 +267,18 @@ class Telemetry:
 
     def _message(self, kind: str, payload: dict[str, object]) -> dict[str, object]:
         """The payload with the envelope added (envelope fields in the payload are overridden)
-        and absent nullable fields set to null."""
+        and absent nullable fields set to null (optional ones are left out)."""
         envelope: dict[str, object] = {
             "schema_version": telemetry_schema.SCHEMA_VERSION,
             "vehicle": self.config.vehicle,
             "stamp_unix_s": time.time(),
             "seq": self._seq[kind],
         }
-        nulls = {spec.name: None for spec in telemetry_schema.FIELDS[kind] if spec.nullable}
+        nulls = {
+            spec.name: None
+            for spec in telemetry_schema.FIELDS[kind]
+            if spec.nullable and not spec.optional
+        }
         return {**envelope, **nulls, **payload, **envelope}
 
     def _answer(self, query: zenoh.Query) -> None:

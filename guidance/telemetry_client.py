@@ -75,8 +75,8 @@ def parse_sample(
     vehicle, kind = where
     text = payload.decode("utf-8", errors="replace")
     try:
-        decoded = json.loads(payload.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        decoded = json.loads(payload.decode("utf-8"), parse_constant=_not_json)
+    except (ValueError, RecursionError) as exc:  # UnicodeDecodeError, JSONDecodeError too
         return TelemetrySample(
             received_unix_s, key, vehicle, kind, None, (f"not JSON: {exc}",), text
         )
@@ -86,6 +86,11 @@ def parse_sample(
     if decoded.get("vehicle", vehicle) != vehicle:
         problems.append(f"vehicle: {decoded['vehicle']!r} disagrees with the key {key!r}")
     return TelemetrySample(received_unix_s, key, vehicle, kind, decoded, tuple(problems))
+
+
+def _not_json(constant: str) -> object:
+    """`NaN`, `Infinity` and `-Infinity`, which Python's json accepts, are not JSON."""
+    raise ValueError(f"{constant} is not a JSON value")
 
 
 class TelemetrySubscription:
@@ -128,6 +133,13 @@ class TelemetrySubscription:
     async def next(self) -> TelemetrySample:
         """The next sample."""
         return await self._queue.get()
+
+    def received(self) -> list[TelemetrySample]:
+        """The samples that have arrived and not been taken yet, without waiting."""
+        samples = []
+        while not self._queue.empty():
+            samples.append(self._queue.get_nowait())
+        return samples
 
     def close(self) -> None:
         """Close the session (idempotent)."""

@@ -8,8 +8,9 @@ fields of its kind (`FIELDS[kind]`). Units are in the field names (`_m`, `_rad`,
 y east, yaw from north, clockwise). The neuron activities `v_vx` ... `v_spsi` keep the
 paper's symbols (V_v, V_s of eqs 14-18).
 
-Every field is present in every message; a field marked nullable is `null` when its value
-does not exist (no pose before the autopilot is heard, no virtual point for plain SMC).
+Every field is present in every message except those marked optional (the fields only the
+last state sample carries, some of an event's); a field marked nullable is `null` when its
+value does not exist (no pose before the autopilot is heard, no virtual point for plain SMC).
 Unknown fields are errors, except in events, which may carry extra flat fields
 (`EVENT_EXTRA_RULE`). Integers follow JSON Schema: a number with no fractional part (`2` or
 `2.0`). `validate(kind, message)` lists every problem; an empty list means the message
@@ -35,7 +36,9 @@ STATES = (
     "tracking",
     "done",
     "fault",
+    "stopped",
 )
+"""The engagement states, and `stopped`: the last state sample, sent as the service stops."""
 
 _IDENTIFIER = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -55,6 +58,7 @@ class FieldType(Enum):
     STRINGS = "array of strings"
     POINT = "[number, number, number or null]"
     POINTS = "array of [number, number, number or null]"
+    COUNTS = "object of integers ≥ 0"
 
 
 @dataclass(frozen=True)
@@ -113,6 +117,27 @@ _STATE: tuple[Field, ...] = (
     Field("cross_track_m", NUM, "Distance to the nearest mission leg.", nullable=True),
     Field("leg", INT, "Index of the current leg, from 0.", nullable=True, minimum=0),
     Field("path_time_s", NUM, "Time along the reference path since tracking began.", nullable=True),
+    Field(
+        "stop_reason",
+        STR,
+        "Only in the last sample (state `stopped`): why the service stopped, e.g. `SIGTERM`, "
+        "or `crash in ...`.",
+        optional=True,
+    ),
+    Field(
+        "last_fault",
+        STR,
+        "Only in the last sample: why the service last entered `fault` (null: never).",
+        nullable=True,
+        optional=True,
+    ),
+    Field(
+        "counters",
+        FieldType.COUNTS,
+        "Only in the last sample: what the service saw and did, by snake_case name "
+        "(`poses_used`, `setpoints_sent`, `faults`, ...), as in its last log line.",
+        optional=True,
+    ),
 )
 
 _SETPOINT: tuple[Field, ...] = (
@@ -220,6 +245,19 @@ def _point(value: object) -> str | None:
     return None
 
 
+def _counts(value: object) -> str | None:
+    """An object whose keys are snake_case names and whose values are integers >= 0."""
+    if not isinstance(value, Mapping):
+        return f"expected an object, got {_json_type(value)}"
+    for name, count in value.items():
+        if not isinstance(name, str) or not _IDENTIFIER.match(name):
+            return f"{name!r}: names must be lower-case snake_case"
+        problem = _integer(count) or (None if count >= 0 else f"must be at least 0, got {count}")
+        if problem:
+            return f"{name}: {problem}"
+    return None
+
+
 def _scalar(value: object) -> str | None:
     if value is None or isinstance(value, bool | str):
         return None
@@ -241,6 +279,7 @@ _CHECKS: Mapping[FieldType, Callable[[object], str | None]] = {
     FieldType.STRINGS: lambda v: _array(v, _string, "an array of strings"),
     FieldType.POINT: _point,
     FieldType.POINTS: lambda v: _array(v, _point, "an array of points"),
+    FieldType.COUNTS: _counts,
 }
 
 

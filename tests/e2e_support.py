@@ -99,7 +99,8 @@ class ServiceProcess:
     _drain: asyncio.Task[None] | None = None
 
     @classmethod
-    async def start(cls, config: Path) -> ServiceProcess:
+    async def start(cls, config: Path, *args: str) -> ServiceProcess:
+        """`guidance run --config CONFIG ARGS` as a child process."""
         process = await asyncio.create_subprocess_exec(
             sys.executable,
             "-m",
@@ -107,6 +108,7 @@ class ServiceProcess:
             "run",
             "--config",
             str(config),
+            *args,
             stdout=asyncio.subprocess.PIPE,
             stderr=asyncio.subprocess.STDOUT,
         )
@@ -230,8 +232,10 @@ async def flight(
     scenario: str = "polyline",
     service_toml: str = "",
     stub_args: Sequence[str] = (),
+    service_args: Sequence[str] = (),
 ) -> AsyncIterator[Flight]:
-    """The stub with `scenario`, the service on it, a pilot on the stub's GCS port."""
+    """The stub with `scenario`, the service on it (`guidance run` with `service_args`
+    after its configuration), a pilot on the stub's GCS port."""
     companion, gcs = free_udp_port(), free_udp_port()
     track_log, setpoint_log = tmp_path / "track.jsonl", tmp_path / "setpoints.jsonl"
     stub_argv = [
@@ -250,7 +254,8 @@ async def flight(
         *stub_args,
     ]
     async with SitlProcess(stub_argv, log_path=tmp_path / "sitl.log") as stub:
-        service = await ServiceProcess.start(service_config(tmp_path, companion, service_toml))
+        config = service_config(tmp_path, companion, service_toml)
+        service = await ServiceProcess.start(config, *service_args)
         pilot = await Pilot.open(gcs)
         try:
             yield Flight(stub, service, pilot, track_log, setpoint_log)

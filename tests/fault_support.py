@@ -5,7 +5,7 @@
     pilot   --udpout------------------> stub GCS port (udpin)
 
 The stub's logs are the ground truth, as in `e2e_support`; the service's own counters are
-read from the `counters {...}` line it logs when it stops.
+read from the `counters {...}` that ends the last line it logs when it stops.
 """
 
 from __future__ import annotations

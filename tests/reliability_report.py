@@ -93,6 +93,128 @@ Open (not the service's to fix, or not fixed here):
 - A pose far from the last one but within `max_pose_range_m` is used as it comes (the
   "x = 9 km" case): the commands stay within limits, but the service has no jump check on
   positions.
+
+## Nothing lost
+
+A telemetry recorder (`guidance record`) that dies, fills its disk or stalls loses nothing it
+wrote and costs the service nothing; the service, however it stops, says why and what it had
+done. The stub (at 4x), the service and the recorder run as processes over real UDP and zenoh
+on loopback; the stub's setpoint log is the ground truth. Measured 2026-12-18 00:25 UTC on the
+machine above, with
+
+    .venv/bin/pytest tests/test_recording_faults.py tests/test_service_stop.py -s
+
+- **Recorder killed (SIGKILL) mid-flight**, after 50, 333 and 1000 lines: every complete line
+  is JSON (57, 333 and 1007 of them); only a line being written can be cut, and reading the
+  recording back skips it and says so. Lines are written whole, each batch of samples in one
+  unbuffered write.
+  (`tests/test_recording_faults.py::test_a_recorder_killed_at_any_moment_leaves_only_whole_lines`)
+- **Disk full.** Under a 100 kB file-size limit (RLIMIT_FSIZE in the recorder's process,
+  SIGXFSZ ignored) the recorder stopped 1.3 s after it started with exit 1 and one line,
+  `guidance record: FILE: cannot write: File too large; recording stopped after 241 samples
+  (the file keeps every whole line written)`, and no traceback; the file was cut back to its
+  last whole line (242 lines, 99 757 bytes, all JSON). The service flew on: largest gap 7 ms
+  between the setpoints the stub received, no fault. On a 64 kB tmpfs (mounted by hand, as
+  root) the same, with `No space left on device`.
+  (`tests/test_recording_faults.py::test_a_full_disk_stops_the_recorder_cleanly_and_the_service_flies_on`)
+- **Recorder stopped (SIGSTOP) for 6 s**, with small socket buffers so that it congests within
+  the test: the stub received 1200 setpoints meanwhile, largest gap 7 ms (the service
+  re-sends at least every 50 ms); the recorder, once resumed, had missed 211 of 1604 setpoint
+  messages (gaps in `seq`): zenoh drops for it (`CongestionControl.DROP`), the service never
+  waits. (`tests/test_recording_faults.py::test_the_service_never_waits_for_a_stopped_recorder`)
+- **How the service stops.** Its last log line, whatever stops it, for example (one line,
+  wrapped here)
+
+      guidance stopped: reason="SIGTERM" poses=253 setpoints=221 faults=1
+        last_fault="no pose for 0.50 s" zero_sent=true counters {"bad_frames": 0, ...}
+
+  and its last telemetry state sample (state `stopped`, with `stop_reason`, `last_fault` and
+  `counters`) says the same (docs/telemetry.md). SIGTERM and SIGINT: exit 0; the setpoints it
+  counted are exactly those the stub received, its faults those it logged. A crash in the
+  control loop (rehearsed with `guidance run --debug-crash-signal` and SIGUSR2: the link task
+  raises): traceback logged, zero left on the wire (the stub's last three setpoints), exit 1
+  (systemd's `Restart=on-failure` restarts it), `reason="crash in the link task:
+  DebugCrashError: ..."`. The link lost for good (the stub gone) does not stop it: it
+  commands zero in `fault` and waits for the autopilot; stopped, it reports that fault. A
+  configuration error: exit 2 and the final line with the error (no telemetry: no zenoh
+  session is opened before the configuration is read). (`tests/test_service_stop.py`)
+
+Fixed while building these cases:
+
+- **A full disk left the recorder running and writing nothing.** The write error ended its
+  writing task unreported; the recorder ran on until stopped, then printed a traceback of
+  chained `OSError: File too large` (the write, and again closing the file), and the file
+  ended mid-line.
+  (`test_a_full_disk_stops_the_recorder_cleanly_and_the_service_flies_on`)
+- **A payload with `NaN` ended the recorder.** Python's json reads `NaN`, which a line of
+  strict JSON cannot hold: the recorder died with a traceback at that sample. Such a payload
+  is now not JSON and recorded as its text.
+  (`tests/test_telemetry_tools.py::test_a_payload_that_is_not_strict_json_is_recorded_as_its_text`)
+- **A crash in the control loop left a half-dead service.** An exception in the link task
+  ended that task unreported: nothing read the link any more, the pose timer commanded zero
+  for ever, and only the systemd watchdog, where there is one, ended it. The service now
+  catches an exception in any of its tasks and timers, commands zero, logs it and exits 1.
+  (`test_a_crash_in_the_control_loop_commands_zero_reports_and_exits_1`)
+- The service's last two lines (`stopped (zero setpoint sent: ...)`, `counters {...}`) are
+  now the one final line above, with a `faults` counter and the last fault's reason, written
+  on a configuration error too.
+
+## Long soak
+
+The service flying a 200-waypoint lawn-mower survey (100 lanes of 10 m, 2 m apart) over and
+over against the stub's identified ArduSub vehicle at 12x, for 6 h of simulated time, on the
+shipped configuration (the extended controller, 50 Hz poses), telemetry on and a `guidance
+record` process subscribed. The pilot (a ground station on the stub's other port) engaged
+once; whenever the service reported the survey done it uploaded it flown the other way. Every
+10 simulated minutes the script read the service's RSS (/proc/PID/status) and open file
+descriptors (/proc/PID/fd); the stub's setpoint log gave what reached the vehicle. Measured
+2026-12-17 23:52-00:22 UTC on the machine above, with other work running beside it (load
+average 0.9-1.7), with
+
+    nice -n 19 .venv/bin/python benchmarks/soak.py      # 6 h simulated at 12x: 30 min wall
+
+![Service RSS and open file descriptors over a 6 h simulated soak](docs/soak.png)
+
+- 6.0 h simulated in 30.0 min of wall time, 8 surveys flown (1 600 waypoints), 1 075 465 poses
+  used.
+- **Memory:** RSS 54.0 MB at the start, 72.3 MB from 0.84 h on, 72.3 MB at the end (peak the
+  same): growth after the 1 h warm-up **0.000 MB per hour** (target <= 1 MB/h), per simulated
+  and per wall hour. The two steps are start-up (54.0 to 62.5 MB in the first 10 minutes) and
+  zenoh's shared memory, once: the second step (+9.8 MB and one descriptor in the service,
+  +19.4 MB and two in the recorder) came at 0.67 h, when the first re-uploaded mission (200
+  waypoints, a message of about 20 kB) was published; zenoh 1.x sends messages over 3 kB to a
+  peer on the same machine through a 16 MiB shared-memory pool in /dev/shm, on by default
+  (a quick run whose mission message is under 3 kB has no such step).
+- **File descriptors:** 27, then 28 from that step on; **no growth** after warm-up.
+- **Every setpoint reached the vehicle:** 1 069 438 sent by the service (its final line), 1 069
+  438 received by the stub.
+- **Setpoint gaps at the stub:** about 30 000 setpoints every 10 simulated minutes (50 Hz,
+  one per pose); in half the 10-minute rows the largest gap between two moving setpoints was
+  under 90 ms simulated (7.4 ms of wall time). The largest gap was 2.71 s simulated (227 ms
+  wall, at 2.69 h), 1.66 s (138 ms wall) between two moving setpoints. Holding at the end of
+  a survey the service re-sends every 45 ms of wall time, 0.55 s simulated at 12x. The
+  largest gaps are stalls of the shared two-core machine magnified 12 times: three of them
+  (at 0.86, 1.45 and 2.69 h, 1.0-2.3 s simulated between two poses) tripped the service's
+  forward time-jump check (a pose dropped until the next confirmed it; `poses_rejected` 3),
+  which a vehicle at 1x would see only after a stall of a second.
+- **The recording:** 1 087 436 lines, every one JSON, none invalid; no setpoint message missed
+  within it (no gap in `seq`); its last state sample `stopped` (SIGTERM) with the same
+  counters as the service's final line.
+- Simulated time is what the controller and the autopilot see; the service's own timers
+  (re-sends, supervision at 10 Hz, mission polls every 2 s: 837 downloads of the 200-item
+  mission, state telemetry at 10 Hz) run on its wall clock, so this soak covers 30 minutes of
+  those.
+
+Open, from the soak:
+
+- A finished mission cannot be flown again as it is: re-engaging (GUIDED again, or disarm
+  and arm) holds the vehicle at its last waypoint, and the same mission uploaded again is
+  taken for the 2 s poll's re-download and ignored. A pilot must upload a different mission;
+  the soak flies the survey back the other way.
+- zenoh's shared-memory transport (the step above) costs 16 MiB of /dev/shm and about 10 MB
+  of RSS in the service for messages that loopback TCP carries as well; the project's
+  sessions could turn it off (`transport/shared_memory/enabled = false` in
+  `guidance.zenoh_session`). Not done here.
 """
 
 

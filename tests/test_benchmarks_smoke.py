@@ -7,6 +7,7 @@ process with real sockets, processes and zenoh sessions, as `make bench` runs it
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -107,3 +108,24 @@ def test_run_all_rejects_bad_arguments(flag: str) -> None:
     )  # fmt: skip
     assert result.returncode == 2
     assert "usage:" in result.stderr
+
+
+def test_soak_reports_resources_gaps_and_that_every_setpoint_arrived(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, str(BENCH_DIR / "soak.py"), "--quick", "--out", str(tmp_path)],
+        cwd=BENCH_DIR.parent, capture_output=True, text=True, timeout=TIMEOUT_S, check=False,
+    )  # fmt: skip
+    assert result.returncode == 0, f"soak.py failed:\n{result.stdout}\n{result.stderr}"
+    rows = [
+        line for line in result.stdout.splitlines() if re.match(rf"^ +{NUMBER} +{NUMBER} ", line)
+    ]
+    assert len(rows) >= 4, result.stdout  # a row every 0.5 simulated min of 3
+    summary = json.loads((tmp_path / "soak.json").read_text())["summary"]
+    assert summary["setpoints_sent"] == summary["setpoints_received"] > 1000
+    assert summary["missions_done"] >= 1  # the survey was flown again after it was done
+    assert summary["recording_bad_lines"] == [] and summary["recording_lines"] > 1000
+    assert summary["recording_last_state"]["state"] == "stopped"
+    assert summary["fds_after_warmup_min"] > 0 and summary["rss_mb_end"] > 10.0
+    assert "all reached the vehicle" in result.stdout
+    assert (tmp_path / "soak.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not (tmp_path / "recording.jsonl").exists()  # removed unless --keep-logs

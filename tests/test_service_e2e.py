@@ -233,6 +233,24 @@ async def test_sigterm_mid_mission_leaves_zero_on_the_wire(tmp_path: Path) -> No
     assert any(not is_zero(r) for r in records)
 
 
+async def test_sigterm_mid_mission_with_the_default_leaves_zero_on_the_wire(
+    tmp_path: Path,
+) -> None:
+    """The shipped default flies moving position targets; on SIGTERM its last setpoint is
+    still zero velocity and zero yaw rate (a yaw rate left on the wire would go on)."""
+    default = '[controller]\nname = "extended"\n[controller.extended]\nfully_actuated = true\n'
+    async with flight(tmp_path, service_toml=default) as f:
+        await engage_and_wait_tracking(f)
+        await asyncio.sleep(1.5)
+        code, _ = await f.service.stop(signal.SIGTERM)
+        await asyncio.sleep(0.3)
+        records = f.setpoints()
+    assert code == 0
+    assert any(r["type_mask"] == 1472 and (r["vx"] or r["vy"]) for r in records)
+    assert is_zero(records[-1])
+    assert records[-1]["vy"] == 0.0
+
+
 async def test_engage_option_switches_to_guided_and_arms(tmp_path: Path) -> None:
     async with flight(tmp_path, service_toml="[autopilot]\nengage = true\n") as f:
         await f.service.wait_log("ready -> tracking", timeout_s=30.0)

@@ -245,3 +245,31 @@ def test_the_documentation_carries_the_schema_tables_verbatim() -> None:
     text = DOCS.read_text(encoding="utf-8")
     assert telemetry_schema.schema_markdown() in text
     assert f"schema_version` is {SCHEMA_VERSION}" in text
+
+
+def test_the_last_state_sample_carries_why_the_service_stopped_and_its_counters() -> None:
+    final = state_message(
+        state="stopped",
+        stop_reason="SIGTERM",
+        last_fault="no pose for 0.50 s",
+        counters={"poses_used": 1200, "setpoints_sent": 1300, "faults": 1.0},
+    )
+    assert validate("state", final) == []
+    assert validate("state", {**final, "last_fault": None}) == []  # never faulted
+    assert validate("state", state_message()) == []  # only the last sample has them
+    bad = {
+        "counters": [1, 2],
+        "stop_reason": 15,
+    }
+    problems = validate("state", state_message(**bad))
+    assert problems == [
+        "stop_reason: expected a string, got a number",
+        "counters: expected an object, got an array",
+    ]
+    for counters, problem in (
+        ({"faults": -1}, "counters: faults: must be at least 0, got -1"),
+        ({"faults": 1.5}, "counters: faults: expected an integer, got a number 1.5"),
+        ({"Faults": 1}, "counters: 'Faults': names must be lower-case snake_case"),
+        ({"faults": True}, "counters: faults: expected an integer, got a boolean True"),
+    ):
+        assert validate("state", state_message(counters=counters)) == [problem]

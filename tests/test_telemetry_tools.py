@@ -274,3 +274,22 @@ def test_watch_refuses_options_it_cannot_use(
 ) -> None:
     assert guidance_main(["watch", *args]) == 2
     assert problem in capsys.readouterr().err
+
+
+def test_a_payload_that_is_not_strict_json_is_recorded_as_its_text(tmp_path: Path) -> None:
+    # Python's json reads NaN, which a recording, strict JSON lines, cannot hold.
+    sample = parse_sample("uuv", "uuv/sub1/guidance/state", b'{"x_m": NaN}', 100.0)
+    assert sample is not None and sample.message is None
+    assert sample.raw == '{"x_m": NaN}'
+    assert sample.problems == ("not JSON: NaN is not a JSON value",)
+    path = tmp_path / "nan.jsonl"
+    with RecordingWriter(path, "uuv") as writer:
+        writer.write(sample)
+
+    def strict(constant: str) -> object:
+        raise AssertionError(f"{constant} in a recording")
+
+    for line in path.read_text().splitlines():
+        json.loads(line, parse_constant=strict)
+    (recorded,) = read_recording(path).samples
+    assert (recorded.raw, recorded.problems) == (sample.raw, sample.problems)

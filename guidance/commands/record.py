@@ -1,8 +1,12 @@
 """`guidance record FILE`: write the telemetry to a JSON-lines recording until stopped.
 
 Every sample is written as it arrives, valid or not, liveliness included (format in
-`guidance.recording` and docs/telemetry.md). SIGINT or SIGTERM (or `--duration`) stops it;
-it exits 0 and says how many samples it wrote.
+`guidance.recording` and docs/telemetry.md), in whole lines, so a recorder killed at any
+moment leaves a file whose every line is complete but perhaps the last. SIGINT or SIGTERM
+(or `--duration`) stops it; it exits 0 and says how many samples it wrote. A file that can
+take no more (disk full, file-size limit) ends the recording with one error line and exit 1;
+the file keeps every whole line written. The service never waits for a recorder: it
+publishes without blocking, so a stalled or stopped recorder only loses samples.
 """
 
 from __future__ import annotations
@@ -44,21 +48,27 @@ async def record(
     duration_s: float | None,
     stop: asyncio.Event,
 ) -> None:
-    """Write samples until `stop` is set or `duration_s` elapses."""
+    """Write samples until `stop` is set or `duration_s` elapses; RecordingError if the file
+    cannot take them (disk full, file-size limit), which ends the recording there."""
 
     async def write_all() -> None:
         while True:
-            writer.write(await subscription.next())
+            first = await subscription.next()
+            writer.write_all([first, *subscription.received()])
 
     writing = asyncio.create_task(write_all())
+    stopping = asyncio.create_task(stop.wait())
     try:
-        await asyncio.wait_for(stop.wait(), duration_s)
-    except TimeoutError:
-        pass
+        await asyncio.wait(
+            (writing, stopping), timeout=duration_s, return_when=asyncio.FIRST_COMPLETED
+        )
     finally:
+        stopping.cancel()
         writing.cancel()
         with contextlib.suppress(asyncio.CancelledError):
-            await writing
+            await stopping
+        with contextlib.suppress(asyncio.CancelledError):
+            await writing  # a write error is raised here
 
 
 def main(args: argparse.Namespace) -> int:
@@ -74,7 +84,11 @@ def main(args: argparse.Namespace) -> int:
             return 2
         with writer:
             print(f"guidance record: recording to {args.file}; Ctrl-C stops", file=sys.stderr)
-            await record(subscription, writer, args.duration, stop)
+            try:
+                await record(subscription, writer, args.duration, stop)
+            except RecordingError as exc:
+                print(f"guidance record: {exc}", file=sys.stderr)
+                return 1
         print(f"guidance record: wrote {writer.count} samples to {args.file}", file=sys.stderr)
         return 0
 
