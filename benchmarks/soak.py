@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import json
 import math
 import os
@@ -53,15 +52,14 @@ from bench_autopilot import ORIGIN, survey_waypoints
 from benchlib import ROOT, Child, cpu_seconds, free_port, machine_line, memory_mb
 from matplotlib.figure import Figure
 
-from guidance.link import Link, MavMessage, open_link
-from guidance.link import mavlink_dialect as m
 from guidance.mission import mission_items_from_local
-from guidance.mission_protocol import MissionClient
 from guidance.paths import DEFAULT_CONFIG
 from guidance.sitl_process import SitlProcess
 
+sys.path.insert(0, str(ROOT / "tests"))  # the end-to-end pilot lives with the tests
+from e2e_support import Pilot, toml_text
+
 SERVICE_COMPONENT = 191
-GUIDED = 4
 STOPPED_PREFIX = "guidance stopped: "
 
 
@@ -141,71 +139,6 @@ class SetpointTail:
         gaps = (self.window_gap_sim_s, self.window_gap_wall_s, self.window_flying_gap_sim_s)
         self.window_gap_sim_s = self.window_gap_wall_s = self.window_flying_gap_sim_s = 0.0
         return gaps
-
-
-class Pilot:
-    """A ground station on the stub's second port: heartbeats, GUIDED, arming, uploads."""
-
-    def __init__(self, link: Link) -> None:
-        self.link = link
-        self.missions = MissionClient(link, 1, 1)
-        self._acks: asyncio.Queue[MavMessage] = asyncio.Queue()
-        self._reader = asyncio.create_task(self._read())
-        self._beat = asyncio.create_task(self._heartbeat())
-
-    async def _read(self) -> None:
-        while True:
-            msg = await self.link.recv()
-            if msg.get_type() == "COMMAND_ACK":
-                self._acks.put_nowait(msg)
-            else:
-                self.missions.handle(msg)
-
-    async def _heartbeat(self) -> None:
-        while True:
-            self.link.send(m.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
-            await asyncio.sleep(0.5)
-
-    async def command(self, command: int, *params: float) -> int:
-        values = [*params, 0, 0, 0, 0, 0, 0, 0][:7]
-        for _ in range(5):
-            self.link.send(m.MAVLink_command_long_message(1, 1, command, 0, *values))
-            with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(1.0):
-                    while True:
-                        ack = await self._acks.get()
-                        if ack.command == command:
-                            return int(ack.result)
-        raise TimeoutError(f"no COMMAND_ACK for command {command}")
-
-    async def engage(self) -> None:
-        if await self.command(m.MAV_CMD_DO_SET_MODE, 1, GUIDED) != 0:
-            raise RuntimeError("GUIDED refused")
-        if await self.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1) != 0:
-            raise RuntimeError("arming refused")
-
-    async def close(self) -> None:
-        for task in (self._reader, self._beat):
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await task
-        self.link.close()
-
-
-def toml_text(data: dict[str, Any]) -> str:
-    """TOML for a configuration's tables (one level of sub-tables, plain values)."""
-    lines: list[str] = []
-
-    def table(name: str, values: dict[str, Any]) -> None:
-        lines.append(f"[{name}]")
-        lines.extend(f"{k} = {json.dumps(v)}" for k, v in values.items() if not isinstance(v, dict))
-        for key, value in values.items():
-            if isinstance(value, dict):
-                table(f"{name}.{key}", value)
-
-    for name, values in data.items():
-        table(name, values)
-    return "\n".join(lines) + "\n"
 
 
 def write_files(
@@ -369,7 +302,7 @@ async def soak(args: argparse.Namespace) -> int:
             "--connect",
             f"tcp/127.0.0.1:{zenoh_port}",
         )
-        pilot = Pilot(await open_link(f"udpout:127.0.0.1:{gcs}", 255, 190))
+        pilot = await Pilot.open(gcs)
         try:
             await wait_for_line(service, "-> ready", 1, 60.0)
             await pilot.engage()
@@ -392,7 +325,7 @@ async def soak(args: argparse.Namespace) -> int:
                 done = sum("mission done" in line for _, line in service.lines)
                 if done > done_seen:  # fly it again, the other way
                     done_seen = done
-                    await pilot.missions.upload(missions[done % 2])
+                    await pilot.upload(missions[done % 2])
                 sim_s = (tail.last_t_s or 0.0) if tail.count else 0.0
                 if now_s >= next_sample_s or sim_s >= duration_sim_s:
                     rss_mb, peak_mb = memory_mb(service.pid)
