@@ -240,9 +240,15 @@ async def test_a_position_target_is_reached_and_held() -> None:
             await sim_sleep(sim, 0.5)
         state = sim.state
         assert math.hypot(state.pose.x_m - 2.0, state.pose.y_m + 1.0) < 0.01
+        pairs = list(itertools.pairwise(sim.track))
+        # A sample may be recorded twice at one instant (a tick and a stream at the same
+        # simulated time): then it is the same pose.
+        same_instant = [(a, b) for a, b in pairs if b.t_s == a.t_s]
+        assert all((a.x_m, a.y_m) == (b.x_m, b.y_m) for a, b in same_instant)
         speeds = [
             math.hypot(b.x_m - a.x_m, b.y_m - a.y_m) / (b.t_s - a.t_s)
-            for a, b in itertools.pairwise(sim.track)
+            for a, b in pairs
+            if b.t_s > a.t_s
         ]
         assert max(speeds) <= 0.5 + 1e-6  # bounded by the position controller's speed
 
