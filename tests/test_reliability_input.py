@@ -217,7 +217,7 @@ async def test_hostile_missions_are_rejected(
             f.proxy.set_tamper(DOWNLINK, None)
             states = [line for _, line in f.service.lines if "state " in line and " -> " in line]
             await f.service.wait_log("mission done", timeout_s=120.0)
-            await asyncio.sleep(1.0)  # held at the last waypoint
+            await asyncio.sleep(4.0)  # held: the hold from mission speed settles in 3.8 s
             records, final = f.setpoints(), f.track()[-1]
         finally:
             await events.close()

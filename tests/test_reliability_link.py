@@ -120,7 +120,7 @@ async def test_mission_flown_over_a_degraded_link(
         await f.service.wait_log("-> ready", timeout_s=30.0)
         await f.pilot.engage()
         await f.service.wait_log("mission done", timeout_s=120.0)
-        await asyncio.sleep(1.0)  # held at the last waypoint
+        await asyncio.sleep(4.0)  # held: the hold from mission speed settles in 3.8 s
         records, final = f.setpoints(), f.track()[-1]
         stats = f.proxy.stats
         counters = await f.counters()
