@@ -1,5 +1,5 @@
 """Cost of one control step, step by step: both controllers on the paper's poly-line and the
-shunting layer alone (three neurons, the exact step of DESIGN.md 1), median and p99 of
+shunting layer alone (three neurons, each stepped exactly: guidance/shunting.py), median and p99 of
 single steps timed with `perf_counter_ns` (the cost of the timer itself is printed and
 subtracted).
 

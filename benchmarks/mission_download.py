@@ -4,7 +4,7 @@ Uploads a mission of N items (home included) with `guidance.mission_protocol` an
 it back, one request at a time as the spec's client does, against the SITL stub:
 
 - as a separate process (`python -m sitl`), which stores at most 655 items like the
-  ArduSub SITL measured in DESIGN.md 2a (600 items: 2.5 s with MAVSDK, 3.1-3.5 s with a
+  real ArduSub SITL (600 items: 2.5 s with MAVSDK, 3.1-3.5 s with a
   pymavlink client, over TCP on the real SITL);
 - in this process (one event loop for both ends), with room for 1000 items.
 

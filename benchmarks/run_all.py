@@ -1,4 +1,4 @@
-"""`make bench`: every figure of issue 8, in one run, with the machine it ran on.
+"""`make bench`: every benchmark figure, in one run, with the machine it ran on.
 
 Runs each benchmark script as its own process, one after the other (so none inherits
 another's threads, sockets or garbage), and prints their figures as they come:

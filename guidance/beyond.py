@@ -1,4 +1,4 @@
-"""Beyond the paper (issue 9): the scenarios flown on a real vehicle's limits, lag and current.
+"""Beyond the paper: the scenarios flown on a real vehicle's limits, lag and current.
 
 Every run flies a scenario's polyline from its start pose on the SITL stub's vehicle model
 (`guidance.simulate.simulate_on_stub`): a 20 Hz loop whose commands become the service's
@@ -9,7 +9,7 @@ studies, each a table of the report:
 
 - targets: both scenarios, still water and a current (by default 0.2 m/s perpendicular to
   the first leg), plain SMC, the paper's bio-inspired SMC and the extended controller side
-  by side, checked against the targets of the issue (`target_checks`);
+  by side, checked against the extended controller's targets (`target_checks`);
 - the yaw rate in whole degrees: the poly-line at 0.25 and 0.5 m/s with the quantizer off
   and on (how far the flown heading falls short of the commanded one);
 - the autopilot's velocity-loop bias: a constant sideways push, as a real ArduSub's wound-up
@@ -41,14 +41,14 @@ from sitl.vehicle import ModelOptions
 
 CONTROLLERS = ("smc", "bio", "extended")
 STUDY_SPEEDS_M_S = (0.25, 0.5)
-BIAS_M_S = 0.08  # DESIGN.md 2a: a real ArduSub pushed sideways at 7-10 cm/s
+BIAS_M_S = 0.08  # docs/vehicle.md: a real ArduSub pushed sideways at 7-10 cm/s
 RMS_TARGET_M = 0.10
 STEPS_WITHIN_TARGET = 0.95
 
 
 @dataclass(frozen=True)
 class Conditions:
-    """What every run of the section shares (the defaults are the issue's target case)."""
+    """What every run of the section shares (the defaults are the target case)."""
 
     speeds_m_s: tuple[float, ...] = (0.5,)  # of the targets study
     dt_s: float = 0.05
@@ -196,7 +196,7 @@ def _by_key(runs: Sequence[VehicleRun]) -> dict[tuple[str, str, str], VehicleRun
 
 
 def target_checks(runs: Sequence[VehicleRun]) -> list[Check]:
-    """The issue's targets for the extended controller, case by case."""
+    """The targets for the extended controller, case by case."""
     checks = []
     by_key = _by_key(runs)
     for run in runs:
@@ -322,7 +322,7 @@ def section_markdown(
         "### The autopilot's velocity-loop bias",
         "",
         f"The poly-line in still water with the autopilot pushing {BIAS_M_S:g} m/s to the",
-        "right of the hull (a wound-up velocity loop, DESIGN.md 2a).",
+        "right of the hull (a wound-up velocity loop, docs/vehicle.md).",
         "",
         *_table(bias),
         "",

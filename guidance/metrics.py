@@ -1,4 +1,4 @@
-"""The metrics of DESIGN.md 1, computed from a simulated run.
+"""The tracking metrics of a simulated run: cross-track error and command smoothness.
 
 Definitions (so that results compare across implementations):
 - peak |u_c| and |r_c| over the run;
@@ -13,7 +13,7 @@ Definitions (so that results compare across implementations):
 - after each interior vertex (from the time the reference passes it until it passes the next
   one, or the end of the run), the signed extreme of `r_c` (the value of largest magnitude).
 
-`vehicle_metrics` adds what the targets of issue 9 are stated in, for runs on the SITL stub's
+`vehicle_metrics` adds what the real-vehicle targets are stated in, for runs on the SITL stub's
 vehicle model: cross-track RMS over a fixed window, the per-tick yaw-rate steps (the
 chattering criterion), and how far the flown heading falls short of the commanded one.
 """
@@ -100,7 +100,7 @@ def compute_metrics(trace: Trace) -> RunMetrics:
     )
 
 
-# --- beyond the paper: a real vehicle (issue 9) -------------------------------------------
+# --- beyond the paper: a real vehicle ------------------------------------------------------
 
 TRACKING_WINDOW_FROM_S = 5.0
 """The fixed window of the targets starts this long after tracking starts and ends when the

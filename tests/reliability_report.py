@@ -27,7 +27,7 @@ HEADER = ("Case", "Behaviour promised", "Figure measured", "Test")
 INTRO = """# Reliability: faults, hostile input and signing
 
 What the guidance service promises when the link, the autopilot or its input misbehave
-(issue 7), and what was measured. Every row is an automated test: the stub and the service
+and what was measured. Every row is an automated test: the stub and the service
 run as processes over real UDP on loopback, the fault proxy (`sitl/faultproxy.py`, seeded)
 between them where the link is at fault, and the stub's own setpoint and track logs are the
 ground truth. The stub runs at 4x real time; times are wall-clock at the stub unless said.
@@ -89,7 +89,7 @@ Open (not the service's to fix, or not fixed here):
 - An ATTITUDE timestamp jumping ahead is taken for an autopilot restart (zero, streams and
   mission re-requested, tracking again: safe, but without signing a forged frame can cause
   it); only positions are held back until confirmed. Both checks belong in
-  `guidance.pose_input` (the service does the forward-jump check for now).
+  `guidance.pose_input` (the service does the forward-jump check itself).
 - A pose far from the last one but within `max_pose_range_m` is used as it comes (the
   "x = 9 km" case): the commands stay within limits, but the service has no jump check on
   positions.
