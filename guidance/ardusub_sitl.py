@@ -25,7 +25,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Self
+from typing import Any, Self
 
 SITL_ENV = "ARDUSUB_SITL"
 DEFAULTS_ENV = "ARDUSUB_DEFAULTS"
@@ -86,6 +86,17 @@ def sitl_command(
     return command + (["-w"] if wipe else [])
 
 
+def stop_process(process: subprocess.Popen[Any], timeout_s: float) -> None:
+    """SIGTERM, and SIGKILL if it has not exited within `timeout_s`."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
 class ArduSubSitl:
     """`with ArduSubSitl(path, instance=0) as sitl: ... sitl.ports.serial2 ...`
 
@@ -129,15 +140,8 @@ class ArduSubSitl:
         return self.process is not None and self.process.poll() is None
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        process = self.process
-        if process is None or process.poll() is not None:
-            return
-        process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        if self.process is not None:
+            stop_process(self.process, timeout_s)
 
     def __enter__(self) -> Self:
         self.start()

@@ -796,15 +796,8 @@ def hold_demand(
 ) -> tuple[float, float]:
     """The velocity a `HoldLoop` asks for after `dt_s`, from `asked_m_s` (north, east) with
     the position error `error_m` (point minus vehicle)."""
-    want_n, want_e = clamp_norm(
-        hold.position_gain_1_s * error_m[0],
-        hold.position_gain_1_s * error_m[1],
-        hold.speed_limit_m_s,
-    )
-    change_n, change_e = clamp_norm(
-        want_n - asked_m_s[0], want_e - asked_m_s[1], hold.accel_limit_m_s2 * dt_s
-    )
-    return asked_m_s[0] + change_n, asked_m_s[1] + change_e
+    track = TrackLoop(hold.position_gain_1_s, hold.speed_limit_m_s, hold.accel_limit_m_s2, 1.0)
+    return track_demand(track, asked_m_s, (0.0, 0.0), error_m, dt_s)
 
 
 def clamp_norm(north: float, east: float, limit: float) -> tuple[float, float]:

@@ -13,7 +13,6 @@ import itertools
 import json
 import math
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -27,6 +26,7 @@ from typing import Any
 import zenoh
 
 from guidance.ardusub_pilot import MODE_GUIDED, MODE_POSHOLD, Pilot, PoseSample
+from guidance.ardusub_sitl import stop_process
 from guidance.mission import mission_items_from_local
 from guidance.zenoh_session import ZenohStartError, close_session, open_session
 
@@ -146,17 +146,6 @@ class Telemetry:
         close_session(self.session)
 
 
-def stop_process(process: subprocess.Popen[Any], timeout_s: float = 10.0) -> None:
-    """SIGTERM, and SIGKILL if it has not exited within `timeout_s`."""
-    if process.poll() is None:
-        process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-
-
 class Service:
     """`python -m guidance run` on the shipped configuration plus `overrides` (TOML text)."""
 
@@ -183,7 +172,7 @@ class Service:
         return self.log_path.read_text()
 
     def stop(self) -> int:
-        stop_process(self.process)
+        stop_process(self.process, 10.0)
         self._log.close()
         return self.process.returncode
 
@@ -471,5 +460,5 @@ class StubAutopilot:
             time.sleep(0.05)
 
     def stop(self) -> None:
-        stop_process(self.process)
+        stop_process(self.process, 10.0)
         self._log.close()

@@ -3,8 +3,8 @@ the same pilot, flown on the real ArduSub SITL and on the project's stub (its de
 vehicle, identified on the real SITL: docs/vehicle.md). The tracks are compared
 time-aligned from the start of tracking (the stub's position at the real one's pose times).
 
-Measured on this machine: the poly-line's tracks 0.048-0.058 m RMS apart (six runs), the
-trapezoid's 0.058-0.063 m (four runs). The aim is 0.05 m for both; `DIFFERENCE_RMS_MAX_M` holds
+Measured on this machine: the poly-line's tracks 0.048-0.058 m RMS apart (seven runs), the
+trapezoid's 0.058-0.066 m (five runs). The aim is 0.05 m for both; `DIFFERENCE_RMS_MAX_M` holds
 what is met, with a margin: the real vehicle swings wider at the corners, and on the
 trapezoid the stub is through the 135 degree corners about 4 s sooner (42 against 46 s), so
 the tracks drift apart in time.
