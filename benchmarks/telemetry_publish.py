@@ -1,7 +1,8 @@
 """What publishing telemetry costs the control loop: microseconds per call of
 `Telemetry.state` (published and rate-limited), `setpoint` and `mission`, with nobody
 subscribed and with a subscriber in another zenoh session over loopback TCP; and the parts
-(schema validation, JSON encoding). Prints figures; asserts nothing.
+(schema validation, which subscribers do and the service does not; JSON encoding). Prints
+figures; asserts nothing. `setpoint` adds to a batch, published at `state_rate_hz`.
 
     .venv/bin/python benchmarks/telemetry_publish.py
 """
@@ -21,8 +22,8 @@ from guidance.telemetry.schema import FieldType
 from guidance.telemetry.session import close_session, open_session
 
 
-def full_payload(kind: str) -> dict[str, object]:
-    """A payload with every field of `kind` set (numbers 0.5, integers 1, first choice)."""
+def full_payload(spec: tuple[telemetry_schema.Field, ...]) -> dict[str, object]:
+    """A payload with every field of `spec` set (numbers 0.5, integers 1, first choice)."""
     values = {
         FieldType.NUMBER: 0.5,
         FieldType.INTEGER: 1,
@@ -30,15 +31,15 @@ def full_payload(kind: str) -> dict[str, object]:
         FieldType.NUMBERS: [0.5],
         FieldType.STRINGS: [],
     }
-    return {
-        f.name: f.choices[0] if f.choices else values[f.type]
-        for f in telemetry_schema.FIELDS[kind]
-        if not f.optional
-    }
+    return {f.name: f.choices[0] if f.choices else values[f.type] for f in spec if not f.optional}
 
 
-STATE = full_payload("state")
-SETPOINT = full_payload("setpoint")
+STATE = full_payload(telemetry_schema.FIELDS["state"])
+SETPOINT = {  # one setpoint as the service hands it over; the publisher stamps it
+    name: value
+    for name, value in full_payload(telemetry_schema.SETPOINT_SAMPLE).items()
+    if name != "stamp_unix_s"
+}
 MISSION: dict[str, object] = {
     "waypoints_ned_m": [[float(i), float(i % 7), 2.0] for i in range(100)],
     "waypoints_global": [[47.0 + i * 1e-5, 8.0, -2.0] for i in range(100)],
@@ -61,7 +62,8 @@ def per_call_us(call: Callable[[int], object], count: int, repeats: int = 5) -> 
 
 def measure(label: str, telemetry: Telemetry) -> None:
     print(f"-- {label}")
-    message = telemetry._message("state", STATE)
+    envelope = {"schema_version": telemetry_schema.SCHEMA_VERSION, "vehicle": "sub1"}
+    message = {**envelope, "stamp_unix_s": time.time(), "seq": 0, **STATE}
     print(
         "  validate(state)        ",
         per_call_us(lambda i: telemetry_schema.validate("state", message), 2000),
@@ -69,7 +71,7 @@ def measure(label: str, telemetry: Telemetry) -> None:
     print("  json encode state      ", per_call_us(lambda i: json.dumps(message).encode(), 2000))
     print("  state() published      ", per_call_us(lambda i: telemetry.state(STATE, i * 1.0), 2000))
     print("  state() rate-limited   ", per_call_us(lambda i: telemetry.state(STATE, 1e9), 2000))
-    print("  setpoint()             ", per_call_us(lambda i: telemetry.setpoint(SETPOINT), 2000))
+    print("  setpoint() (batched)   ", per_call_us(lambda i: telemetry.setpoint(SETPOINT), 2000))
     print("  mission() 100 waypoints", per_call_us(lambda i: telemetry.mission(MISSION), 200))
 
 

@@ -21,6 +21,7 @@ from telemetry_support import endpoint
 
 from guidance.config.scenario import load_scenario
 from guidance.telemetry.recording import read_recording
+from guidance.telemetry.schema import setpoints_in
 from guidance.tools.ports import free_tcp_port
 
 DEFAULT = '[controller]\nname = "extended"\n[controller.extended]\nfully_actuated = true\n'
@@ -61,9 +62,11 @@ async def test_the_default_tracks_the_papers_scenarios_on_the_identified_vehicle
     assert len(moving) > 100, "the default sends stopping position targets"
     assert all(r["vx"] == r["vy"] == 0.0 for r in moving), "with zero velocity"
     commands = [
-        s.message
+        setpoint
         for s in read_recording(tmp_path / "flight.jsonl").samples
-        if s.kind == "setpoint" and s.message is not None and s.message["reason"] == "track"
+        if s.kind == "setpoint"
+        for setpoint in setpoints_in(s.message)
+        if setpoint["reason"] == "track"
     ]
     assert len(commands) > 100
     t0, t_end = moving[0]["t_s"], moving[-1]["t_s"]

@@ -69,7 +69,7 @@ async def test_a_recorder_killed_at_any_moment_leaves_only_whole_lines(tmp_path:
             await flying(f, first)
         finally:
             first.kill()
-        for index, lines in enumerate((50, 333, 1000), start=1):
+        for index, lines in enumerate((30, 120, 300), start=1):  # 20 lines/s
             recorder = Recorder(tmp_path / f"{index}.jsonl", endpoint(port))
             try:
                 await until(lambda r=recorder, n=lines: r.lines() >= n, f"{lines} lines")  # type: ignore[misc]
@@ -146,6 +146,7 @@ async def test_the_service_never_waits_for_a_stopped_recorder(tmp_path: Path) ->
         recorder = Recorder(tmp_path / "stopped.jsonl", endpoint(port) + "#so_rcvbuf=65536")
         try:
             await flying(f, recorder)
+            await recorder.wait_for('"setpoints":')  # its first seq is from before the stop
             recorder.process.send_signal(signal.SIGSTOP)
             stopped_s = time.time()
             await asyncio.sleep(STOPPED_S)
@@ -174,5 +175,5 @@ async def test_the_service_never_waits_for_a_stopped_recorder(tmp_path: Path) ->
     print(
         f"recorder stopped {STOPPED_S:g} s: {len(during)} setpoints at the stub meanwhile, "
         f"largest gap {gap_ms:.0f} ms; the recorder missed {missed} of "
-        f"{seqs[-1] - seqs[0] + 1} setpoints"
+        f"{seqs[-1] - seqs[0] + 1} setpoint messages (batches)"
     )

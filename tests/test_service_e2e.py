@@ -411,3 +411,23 @@ async def test_first_waypoint_start_follows_the_papers_timing_rule(tmp_path: Pat
     exact = await mission_duration_s(tmp_path / "exact", "first_waypoint")
     print(f"mission time: lead-in leg {led:.1f} s, paper's timing rule {exact:.1f} s")
     assert 1.5 < led - exact < 3.5
+
+
+async def test_poses_at_the_setpoint_rate_are_answered_once_not_doubled_by_re_sends(
+    tmp_path: Path,
+) -> None:
+    # pose_rate_hz = setpoint_rate_hz = 20: each pose brings the next command, so the minimum
+    # rate re-send must not fire in between (it would double the setpoints on the wire).
+    toml = "[autopilot]\npose_rate_hz = 20.0\n[loop]\nsetpoint_rate_hz = 20.0\n"
+    async with flight(tmp_path, "polyline", toml, stub_args=["--speedup", "1"]) as f:
+        await engage_and_wait_tracking(f)
+        started_s = time.time()
+        await asyncio.sleep(3.0)
+        ended_s = time.time()
+        records = f.setpoints()
+    window = [r["wall_s"] for r in records if started_s <= r["wall_s"] < ended_s]
+    rate_hz = len(window) / (ended_s - started_s)
+    gaps = [b - a for a, b in itertools.pairwise(window)]
+    print(f"20 Hz poses: {rate_hz:.1f} setpoints/s, longest gap {max(gaps) * 1000:.0f} ms")
+    assert 17.0 <= rate_hz <= 23.0  # one per pose; re-sends between poses would give 40
+    assert max(gaps) <= 1.5 / 20.0 + SCHEDULING_SLACK_S

@@ -1,5 +1,6 @@
 """The telemetry publisher with real zenoh sessions on loopback: what subscribers receive,
-rate limiting, latest-message replies, liveliness, invalid payloads, and a zenoh that cannot
+rate limiting, setpoint batches, latest-message replies, liveliness, payloads JSON cannot carry,
+and a zenoh that cannot
 start (the publisher goes quiet, says why once, and never raises)."""
 
 from __future__ import annotations
@@ -119,8 +120,9 @@ async def test_a_subscriber_receives_every_kind_with_envelope_and_nulls_filled_i
         await until_subscribed(telemetry)
         telemetry.mission(MISSION)
         telemetry.event("state", "ready -> tracking", state="tracking", previous="ready")
-        telemetry.setpoint({**SETPOINT, "vehicle": "spoof", "seq": 99})  # envelope wins
-        telemetry.state(STATE, now_s=1.0)
+        telemetry.setpoint(SETPOINT)
+        telemetry.flush_setpoints()
+        telemetry.state({**STATE, "vehicle": "spoof", "seq": 99}, now_s=1.0)  # envelope wins
         samples = await first_of_each(subscription, telemetry_schema.KINDS)
     for kind, sample in samples.items():
         assert sample.valid, sample.problems
@@ -130,9 +132,13 @@ async def test_a_subscriber_receives_every_kind_with_envelope_and_nulls_filled_i
         assert sample.message is not None
         received[kind] = sample.message
     state = received["state"]
-    assert (state["schema_version"], state["vehicle"], state["seq"]) == (1, "sub7", 0)
+    version = telemetry_schema.SCHEMA_VERSION
+    assert (state["schema_version"], state["vehicle"], state["seq"]) == (version, "sub7", 0)
     assert state["x_m"] == 1.0 and state["virtual_x_m"] is None and state["cross_track_m"] is None
     assert received["setpoint"] == {**received["setpoint"], "vehicle": "sub7", "seq": 0}
+    (sent,) = telemetry_schema.setpoints_in(received["setpoint"])
+    assert sent == {**sent, **SETPOINT, "target_x_m": None, "target_y_m": None}
+    assert isinstance(sent["stamp_unix_s"], float)
     assert received["mission"] == {**received["mission"], **MISSION}
     assert received["event"] == {**received["event"], "kind": "state", "previous": "ready"}
 
@@ -183,23 +189,49 @@ async def test_the_liveliness_token_appears_and_vanishes_with_the_publisher(
     telemetry.close()  # idempotent
 
 
-def test_a_payload_off_the_schema_is_dropped_counted_and_logged_once(
+async def test_every_setpoint_arrives_once_in_order_in_batches_sent_on_time_and_on_change(
+    port_and_subscription: tuple[int, TelemetrySubscription],
+) -> None:
+    port, subscription = port_and_subscription
+    with Telemetry.open(config(port, state_rate_hz=2.0), LOG) as telemetry:
+        await until_subscribed(telemetry)
+        for step in range(10):  # well within one 0.5 s batch period
+            telemetry.setpoint({**SETPOINT, "t_s": float(step)})
+        assert "setpoint" not in telemetry.stats.published  # still batched
+        telemetry.setpoint({**SETPOINT, "t_s": 10.0, "reason": "fault"})  # sent at once
+        assert telemetry.stats.published == {"setpoint": 1}
+        telemetry.setpoint({**SETPOINT, "t_s": 11.0, "reason": "fault"})
+        telemetry.flush_setpoints(now_s=-1e9)  # the idle tick: not due yet
+        assert telemetry.stats.published == {"setpoint": 1}
+        await asyncio.sleep(0.6)
+        telemetry.flush_setpoints(now_s=math.inf)  # due
+        telemetry.setpoint({**SETPOINT, "t_s": 12.0})  # flushed as the publisher closes
+        batches = [await next_matching(subscription, kind_is("setpoint")) for _ in range(2)]
+    batches.append(await next_matching(subscription, kind_is("setpoint")))
+    assert all(b.valid for b in batches), [b.problems for b in batches]
+    sent = [[s["t_s"] for s in telemetry_schema.setpoints_in(b.message)] for b in batches]
+    assert sent == [[float(i) for i in range(11)], [11.0], [12.0]]
+    assert [b.message["seq"] for b in batches if b.message] == [0, 1, 2]
+
+
+def test_a_payload_json_cannot_carry_is_dropped_counted_and_logged_once(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
+    # The publisher does not check the schema (subscribers and the tests do); it only refuses
+    # what would not be JSON at all.
     with Telemetry.open(config(free_tcp_port()), LOG) as telemetry:
         with caplog.at_level(logging.WARNING, logger=LOG.name):
             telemetry.state({**STATE, "x_m": math.nan}, now_s=0.0)
-            telemetry.state({**STATE, "speed_knots": 1.0}, now_s=1.0)
-            telemetry.setpoint({**SETPOINT, "type_mask": "1479"})
+            telemetry.state({**STATE, "y_m": math.inf}, now_s=1.0)
+            telemetry.setpoint({**SETPOINT, "surge_m_s": math.nan})
+            telemetry.flush_setpoints()
             telemetry.state(STATE, now_s=2.0)
-        assert telemetry.stats.invalid == {"state": 2, "setpoint": 1}
+        assert telemetry.stats.unencodable == {"state": 2, "setpoint": 1}
         assert telemetry.stats.published == {"state": 1}
     warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
     assert len(warnings) == 2  # one per kind, not one per drop
-    assert (
-        "dropped a state message" in warnings[0] and "x_m: must be finite, got nan" in warnings[0]
-    )
-    assert "type_mask: expected an integer, got a string" in warnings[1]
+    assert "dropped a state message that JSON cannot carry" in warnings[0]
+    assert "dropped a setpoint message" in warnings[1]
 
 
 def _listening_socket() -> socket.socket:

@@ -55,9 +55,9 @@ def state_message(**changes: object) -> dict[str, object]:
     return message
 
 
-def setpoint_message(**changes: object) -> dict[str, object]:
-    message: dict[str, object] = {
-        **ENVELOPE,
+def setpoint_sample(**changes: object) -> dict[str, object]:
+    sample: dict[str, object] = {
+        "stamp_unix_s": 1.7e9,
         "t_s": 12.5,
         "surge_m_s": 0.45,
         "yaw_rate_rad_s": 0.2,
@@ -66,7 +66,16 @@ def setpoint_message(**changes: object) -> dict[str, object]:
         "target_x_m": None,
         "target_y_m": None,
     }
-    message.update(changes)
+    sample.update(changes)
+    return sample
+
+
+def setpoint_message(**changes: object) -> dict[str, object]:
+    """A batch of two setpoints; `changes` apply to the second."""
+    message: dict[str, object] = {
+        **ENVELOPE,
+        "setpoints": [setpoint_sample(), setpoint_sample(t_s=12.52, **changes)],
+    }
     return message
 
 
@@ -122,9 +131,41 @@ def test_each_required_field_missing_is_named(kind: str) -> None:
         assert validate(kind, message) == [f"{field.name}: required field is missing"]
 
 
-@pytest.mark.parametrize("kind", ["state", "setpoint", "mission"])
+@pytest.mark.parametrize("kind", ["state", "mission"])
 def test_unknown_fields_are_rejected(kind: str) -> None:
     assert validate(kind, EXAMPLES[kind](speed_knots=3.0)) == ["speed_knots: unknown field"]
+
+
+def test_each_setpoint_of_a_batch_is_checked_and_located() -> None:
+    assert validate("setpoint", setpoint_message(speed_knots=3.0)) == [
+        "setpoints[1].speed_knots: unknown field"
+    ]
+    sample = setpoint_sample()
+    del sample["reason"]
+    assert validate("setpoint", {**ENVELOPE, "setpoints": [sample]}) == [
+        "setpoints[0].reason: required field is missing"
+    ]
+    assert validate("setpoint", setpoint_message(surge_m_s=math.nan)) == [
+        "setpoints[1].surge_m_s: must be finite, got nan"
+    ]
+    assert validate("setpoint", {**ENVELOPE, "setpoints": []}) == [
+        "setpoints: expected a non-empty array of objects, got []"
+    ]
+    assert validate("setpoint", {**ENVELOPE, "setpoints": [1.0]}) == [
+        "setpoints[0]: expected an object, got a number"
+    ]
+    assert validate("setpoint", {**ENVELOPE, "setpoints": [], "t_s": 1.0}) == [
+        "setpoints: expected a non-empty array of objects, got []",
+        "t_s: unknown field",
+    ]
+
+
+def test_setpoints_in_reads_a_batch_and_nothing_else() -> None:
+    message = setpoint_message(reason="done")
+    assert [s["reason"] for s in telemetry_schema.setpoints_in(message)] == ["track", "done"]
+    assert telemetry_schema.setpoints_in(state_message()) == []
+    assert telemetry_schema.setpoints_in({"setpoints": "x"}) == []
+    assert telemetry_schema.setpoints_in(None) == []
 
 
 def test_nullable_fields_take_null_and_the_others_do_not() -> None:
@@ -144,7 +185,7 @@ def test_nullable_fields_take_null_and_the_others_do_not() -> None:
         ({"leg": -1}, "leg: must be at least 0, got -1"),
         ({"state": "cruising"}, "state: must be one of"),
         ({"controller": 3}, "controller: expected a string, got a number"),
-        ({"schema_version": 2}, "schema_version: expected 1, got 2"),
+        ({"schema_version": 1}, "schema_version: expected 2, got 1"),
         ({"seq": "3"}, "seq: expected an integer, got a string"),
     ],
 )
@@ -158,7 +199,7 @@ def test_integers_follow_json_schema_a_number_without_fraction_is_an_integer() -
     assert validate("state", state_message(leg=2.0)) == []
     assert validate("setpoint", setpoint_message(type_mask=1479.0)) == []
     assert validate("setpoint", setpoint_message(type_mask=70000)) == [
-        "type_mask: must be at most 65535, got 70000"
+        "setpoints[1].type_mask: must be at most 65535, got 70000"
     ]
 
 

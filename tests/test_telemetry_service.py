@@ -19,6 +19,7 @@ from telemetry_support import endpoint, finish, guidance, reaped, wait_for
 
 from guidance.config.locations import DEFAULT_CONFIG
 from guidance.telemetry.recording import Recording, read_recording
+from guidance.telemetry.schema import setpoints_in
 from guidance.telemetry.subscriber import ALIVE, GONE
 from guidance.tools.ports import free_tcp_port
 
@@ -100,7 +101,8 @@ def test_a_sitl_flight_is_recorded_valid_and_plots_to_the_stubs_own_track(
     assert flown.skipped == []
     invalid = [(s.kind, s.problems) for s in flown.samples if not s.valid]
     assert invalid == []
-    states, setpoints = by_kind(flown, "state"), by_kind(flown, "setpoint")
+    states, batches = by_kind(flown, "state"), by_kind(flown, "setpoint")
+    setpoints = [setpoint for batch in batches for setpoint in setpoints_in(batch)]
     missions, events = by_kind(flown, "mission"), by_kind(flown, "event")
     assert {m["state"] for m in states} >= {"tracking", "done"}  # sampled at 10 Hz
     assert {e["state"] for e in events if e["kind"] == "state"} >= {"ready", "tracking", "done"}
@@ -109,6 +111,10 @@ def test_a_sitl_flight_is_recorded_valid_and_plots_to_the_stubs_own_track(
     assert [(p[0], p[1]) for p in waypoints] == [pytest.approx(w, abs=0.05) for w in POLYLINE_M]
     stub_setpoints = (tmp_path / "demo" / "setpoints.jsonl").read_text().splitlines()
     assert len(setpoints) >= 0.95 * len(stub_setpoints)
+    assert len(batches) < len(setpoints) / 3  # batched
+    assert [b["seq"] for b in batches] == list(range(len(batches)))  # none lost
+    stamps = [float(s["stamp_unix_s"]) for s in setpoints]  # type: ignore[arg-type]
+    assert stamps == sorted(stamps)
 
     plotter = guidance("plot", str(recording), "--out", str(image))
     err = finish(plotter)

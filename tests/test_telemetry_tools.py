@@ -16,10 +16,10 @@ from guidance.telemetry.recording import (
     read_recording,
     recorded_flight,
 )
-from guidance.telemetry.schema import FIELDS
+from guidance.telemetry.schema import FIELDS, SCHEMA_VERSION
 from guidance.telemetry.subscriber import ALIVE, GONE, TelemetrySample, parse_sample, split_key
 
-ENVELOPE = {"schema_version": 1, "vehicle": "sub1", "stamp_unix_s": 100.0, "seq": 0}
+ENVELOPE = {"schema_version": SCHEMA_VERSION, "vehicle": "sub1", "stamp_unix_s": 100.0, "seq": 0}
 
 
 def state(t_s: float, x_m: object, y_m: object, **changes: object) -> dict[str, object]:
@@ -47,8 +47,8 @@ def sample(kind: str, message: dict[str, object], vehicle: str = "sub1") -> Tele
     return parsed
 
 
-SETPOINT = {
-    **ENVELOPE,
+ONE_SETPOINT = {
+    "stamp_unix_s": 99.9,
     "t_s": 1.0,
     "surge_m_s": 0.25,
     "yaw_rate_rad_s": -0.5,
@@ -57,6 +57,14 @@ SETPOINT = {
     "target_x_m": None,
     "target_y_m": None,
 }
+
+
+def setpoints(*changes: dict[str, object]) -> dict[str, object]:
+    """A setpoint message: a batch of ONE_SETPOINT with each of `changes`."""
+    return {**ENVELOPE, "setpoints": [{**ONE_SETPOINT, **change} for change in changes]}
+
+
+SETPOINT = setpoints({"surge_m_s": 0.1}, {})
 MISSION = {
     **ENVELOPE,
     "waypoints_ned_m": [[0.0, 0.0, 1.0], [4.0, 0.0, 1.0]],
@@ -98,7 +106,8 @@ def test_the_watch_view_shows_each_vehicle_its_liveliness_errors_and_last_event(
     sub1 = lines[2].split()
     assert sub1[:8] == ["sub1", "yes", "tracking", "smc", "1.25", "-2.50", "0.00", "0.12"]
     assert sub1[-2:] == ["2", "3.5"]  # leg, age of the state sample
-    assert "  setpoint: surge 0.25 m/s, yaw rate -0.50 rad/s, type_mask 1479 (track)" in text
+    # the last setpoint of the batch, and how long ago it was sent
+    assert "  setpoint: surge 0.25 m/s, yaw rate -0.50 rad/s, type_mask 1479 (track), 103.6" in text
     assert "  mission: 2 waypoints" in text
     assert "  event: state: a -> b (3.5 s ago)" in text
     sub2 = next(line for line in lines if line.split()[:1] == ["sub2"]).split()
@@ -186,9 +195,8 @@ def test_a_flight_takes_valid_states_the_last_mission_and_prefers_setpoints(
         writer.write(sample("state", state(2.0, "bad", 0.0)))  # invalid: ignored
         writer.write(sample("state", state(3.0, 1.0, 0.5)))
         writer.write(sample("state", state(3.0, 7.0, 7.0), vehicle="other"))
-        writer.write(sample("setpoint", {**SETPOINT, "t_s": 1.0}))
-        writer.write(sample("setpoint", {**SETPOINT, "t_s": None}))  # no time: not plotted
-        writer.write(sample("setpoint", {**SETPOINT, "t_s": 1.05, "surge_m_s": 0.3}))
+        writer.write(sample("setpoint", setpoints({"t_s": 1.0}, {"t_s": None})))  # None: no time
+        writer.write(sample("setpoint", setpoints({"t_s": 1.05, "surge_m_s": 0.3})))
     result = recorded_flight(read_recording(path), "sub1")
     assert (result.t_s, result.x_m, result.y_m) == ([1.0, 3.0], [0.0, 1.0], [0.0, 0.5])
     assert (result.virtual_x_m, result.virtual_y_m) == ([0.1], [0.0])

@@ -17,6 +17,7 @@ import sys
 import time
 from dataclasses import dataclass
 
+from guidance.telemetry import schema as telemetry_schema
 from guidance.telemetry.subscriber import (
     ALIVE,
     GONE,
@@ -121,12 +122,15 @@ def _row(view: VehicleView, now_unix_s: float) -> str:
 
 def _details(view: VehicleView, now_unix_s: float) -> list[str]:
     lines = []
-    if view.setpoint and view.setpoint.message:
-        sp = view.setpoint.message
+    batch = telemetry_schema.setpoints_in(view.setpoint.message) if view.setpoint else []
+    if batch:
+        sp = batch[-1]
+        sent_unix_s = sp.get("stamp_unix_s")
+        age_s = now_unix_s - sent_unix_s if isinstance(sent_unix_s, int | float) else math.nan
         lines.append(
             f"  setpoint: surge {_cell(sp, 'surge_m_s')} m/s, yaw rate "
             f"{_cell(sp, 'yaw_rate_rad_s')} rad/s, type_mask {sp.get('type_mask')} "
-            f"({sp.get('reason')}), {now_unix_s - view.setpoint.received_unix_s:.1f} s ago"
+            f"({sp.get('reason')}), {age_s:.1f} s ago"
         )
     if view.mission and view.mission.message:
         waypoints = view.mission.message.get("waypoints_ned_m")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
@@ -143,6 +144,11 @@ class Reporter:
     def setpoint(self, t_s: float | None, command: Command, type_mask: int, reason: str) -> None:
         if self.telemetry is not None:
             self.telemetry.setpoint(setpoint_payload(t_s, command, type_mask, reason))
+
+    def flush_setpoints(self) -> None:
+        """Publish the batch of setpoints if it is due (the service's idle tick)."""
+        if self.telemetry is not None:
+            self.telemetry.flush_setpoints(time.monotonic())
 
     def mission(self, payload: dict[str, object]) -> None:
         if self.telemetry is not None:

@@ -573,6 +573,7 @@ class GuidanceService:
             if self.state not in ENGAGED_STATES:
                 self._publish_state(self.last_pose)  # engaged: published on every pose
             connection.report_noise(now)
+            self.reports.flush_setpoints()
             if connection.target is None or connection.link is None:
                 continue
             streams_stale = now - self._last_pose_s > STREAM_STALE_S or self.origin is None

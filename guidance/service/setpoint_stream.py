@@ -27,6 +27,10 @@ from guidance.service.reports import Counters, Reporter
 
 RESEND_FRACTION = 0.9
 """Re-send a little before the period is up, so timer latency never stretches a gap past it."""
+POSE_GRACE_PERIODS = 1.5
+"""After a command, the re-send waits at least this many pose periods: while poses come, each
+one brings the next command and no re-send doubles it (at `pose_rate_hz` equal to
+`setpoint_rate_hz` the re-send would otherwise fire just before every pose)."""
 FLYING_REASONS = ("track", "resend")
 """The reasons of the commands that fly the mission (every other one stops the vehicle)."""
 
@@ -49,6 +53,9 @@ class SetpointStream:
         self._autopilot = config.autopilot
         self._end_action = config.mission.end_action
         self._period_s = 1.0 / config.loop.setpoint_rate_hz
+        self._first_resend_s = max(
+            RESEND_FRACTION * self._period_s, POSE_GRACE_PERIODS / config.autopilot.pose_rate_hz
+        )
         self._counters = counters
         self._reporter = reporter
         self._send = send
@@ -171,16 +178,16 @@ class SetpointStream:
         self._sent("hold", ZERO_COMMAND, setpoints.TYPE_MASK_HOLD, pose)
 
     def _sent(self, reason: str, command: Command, type_mask: int, pose: PoseSample | None) -> None:
-        self._arm_resend_timer()
+        self._arm_resend_timer(
+            RESEND_FRACTION * self._period_s if reason == "resend" else self._first_resend_s
+        )
         self._reporter.setpoint(pose.t_s if pose else None, command, type_mask, reason)
 
-    def _arm_resend_timer(self) -> None:
+    def _arm_resend_timer(self, delay_s: float) -> None:
         if self._resend_timer is not None:
             self._resend_timer.cancel()
         loop = asyncio.get_running_loop()
-        self._resend_timer = loop.call_at(
-            loop.time() + RESEND_FRACTION * self._period_s, self._guarded, "resend", self._due
-        )
+        self._resend_timer = loop.call_at(loop.time() + delay_s, self._guarded, "resend", self._due)
 
     def _due(self) -> None:
         self._resend_timer = None

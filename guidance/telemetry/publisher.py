@@ -3,7 +3,7 @@
 Key expressions, under a configurable prefix and vehicle name:
 
 - `<prefix>/<vehicle>/guidance/state`     the controller's state, at `state_rate_hz`
-- `<prefix>/<vehicle>/guidance/setpoint`  every command sent to the autopilot
+- `<prefix>/<vehicle>/guidance/setpoint`  every command sent to the autopilot, in batches
 - `<prefix>/<vehicle>/guidance/mission`   the active mission, on change
 - `<prefix>/<vehicle>/guidance/event`     state changes, faults, rejected missions
 - `<prefix>/<vehicle>/guidance`           liveliness token, alive while the service runs
@@ -15,8 +15,14 @@ declares takes commands: telemetry cannot move the vehicle.
 Telemetry is not safety critical. `Telemetry.open` never raises: if zenoh cannot start it logs
 one error and returns a publisher whose methods do nothing (`active` is False). Publishing
 never blocks: puts use `CongestionControl.DROP`, so a slow or stalled subscriber loses samples
-instead of stalling the control loop. A message that does not match the schema is dropped and
-logged once per kind (the counts are in `stats`), so what goes on the wire always validates.
+instead of stalling the control loop.
+
+Setpoints are batched: each one is stamped and kept, and the batch goes out as one `setpoint`
+message at `state_rate_hz`, at once when the reason changes (a fault, the end of a mission),
+and when the service stops. The messages are not validated here, on the control loop's path:
+the test suite validates what the service publishes (tests/test_telemetry_service.py), and
+subscribers validate what they receive. A payload that JSON cannot carry (NaN, infinity) is
+dropped and logged once per kind (the counts are in `stats`).
 """
 
 from __future__ import annotations
@@ -66,6 +72,11 @@ class TelemetryConfig:
     state_rate_hz: float = 10.0
 
 
+def _nulls(spec: tuple[telemetry_schema.Field, ...]) -> dict[str, object]:
+    """The fields of `spec` that are null when absent (nullable, not optional)."""
+    return {field.name: None for field in spec if field.nullable and not field.optional}
+
+
 class SampleThrottle:
     """Lets through at most `rate_hz` events per second on average, judged by the caller's
     clock `now_s`.
@@ -92,12 +103,16 @@ class SampleThrottle:
         return True
 
 
+MAX_BATCH = 100
+"""Setpoints in one `setpoint` message at most (2 s at 50 Hz, should the flushes stop)."""
+
+
 @dataclass
 class TelemetryStats:
-    """Counts per message kind: published, dropped as not matching the schema, failed puts."""
+    """Counts per message kind: published, dropped as not encodable in JSON, failed puts."""
 
     published: dict[str, int] = field(default_factory=dict)
-    invalid: dict[str, int] = field(default_factory=dict)
+    unencodable: dict[str, int] = field(default_factory=dict)
     failed: int = 0
 
 
@@ -115,9 +130,21 @@ class Telemetry:
         self.stats = TelemetryStats()
         self._session = session
         self._state_throttle = SampleThrottle(config.state_rate_hz)
+        self._batch_period_s = 1.0 / config.state_rate_hz
+        self._batch: list[dict[str, object]] = []
+        self._batch_started_s = 0.0
+        self._nulls = {
+            kind: _nulls(telemetry_schema.FIELDS[kind]) for kind in telemetry_schema.KINDS
+        }
+        self._sample_nulls = _nulls(telemetry_schema.SETPOINT_SAMPLE)
         self._keys = {
             kind: message_key(config.prefix, config.vehicle, kind)
             for kind in telemetry_schema.KINDS
+        }
+        self._sample_nulls = {
+            spec.name: None
+            for spec in telemetry_schema.SETPOINT_SAMPLE
+            if spec.nullable and not spec.optional
         }
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._token: zenoh.LivelinessToken | None = None
@@ -192,12 +219,39 @@ class Telemetry:
             self._publish("state", build())
 
     def last_state(self, payload: dict[str, object]) -> None:
-        """Publish the service's final state sample (state `stopped`) now, whatever the rate."""
+        """Publish the setpoints not yet sent and the service's final state sample (state
+        `stopped`), now, whatever the rate."""
+        self.flush_setpoints()
         self._publish("state", payload)
 
     def setpoint(self, payload: dict[str, object]) -> None:
-        """Publish a command sent to the autopilot (every one)."""
-        self._publish("setpoint", payload)
+        """Add a command sent to the autopilot to the batch (every one), stamped now; the
+        batch goes out when it is `state_rate_hz` old, or at once when `reason` changes."""
+        if self._session is None:
+            return
+        now_s = time.monotonic()
+        batch = self._batch
+        if not batch:
+            self._batch_started_s = now_s
+        changed = bool(batch) and batch[-1].get("reason") != payload.get("reason")
+        batch.append({"stamp_unix_s": time.time(), **self._sample_nulls, **payload})
+        if (
+            changed
+            or len(batch) >= MAX_BATCH
+            or now_s - self._batch_started_s >= (self._batch_period_s)
+        ):
+            self.flush_setpoints()
+
+    def flush_setpoints(self, now_s: float | None = None) -> None:
+        """Publish the batch of setpoints: now, or with `now_s` (time.monotonic()) only if
+        it is a batch period old (the service calls this on its idle tick, so a batch never
+        waits for the next setpoint)."""
+        if not self._batch or (
+            now_s is not None and now_s - self._batch_started_s < self._batch_period_s
+        ):
+            return
+        batch, self._batch = self._batch, []
+        self._publish("setpoint", {"setpoints": batch})
 
     def mission(self, payload: dict[str, object]) -> None:
         """Publish the active mission (call on change)."""
@@ -211,17 +265,16 @@ class Telemetry:
         if self._session is None:
             return
         message = self._message(kind, payload)
-        problems = telemetry_schema.validate(kind, message)
-        if problems:
-            self._count(self.stats.invalid, kind)
+        try:
+            data = json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
+        except (ValueError, TypeError) as exc:
+            self._count(self.stats.unencodable, kind)
             self._warn_once(
-                f"invalid-{kind}",
-                f"telemetry: dropped a {kind} message that does not match schema "
-                f"{telemetry_schema.SCHEMA_VERSION}: {'; '.join(problems)} "
+                f"unencodable-{kind}",
+                f"telemetry: dropped a {kind} message that JSON cannot carry: {exc} "
                 "(further drops are counted in stats, not logged)",
             )
             return
-        data = json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
         try:
             self._publishers[kind].put(data)
         except zenoh.ZError as exc:
@@ -241,12 +294,7 @@ class Telemetry:
             "stamp_unix_s": time.time(),
             "seq": self._seq[kind],
         }
-        nulls = {
-            spec.name: None
-            for spec in telemetry_schema.FIELDS[kind]
-            if spec.nullable and not spec.optional
-        }
-        return {**envelope, **nulls, **payload, **envelope}
+        return {**envelope, **self._nulls[kind], **payload, **envelope}
 
     def _answer(self, query: zenoh.Query) -> None:
         """Queryable callback (a zenoh thread): reply with the latest message of each kind."""
@@ -269,9 +317,10 @@ class Telemetry:
 
     def close(self) -> None:
         """Undeclare the liveliness token and close the session (idempotent)."""
-        session, self._session = self._session, None
-        if session is None:
+        if self._session is None:
             return
+        self.flush_setpoints()
+        session, self._session = self._session, None
         if self._token is not None:
             undeclare(self._token)
         close_session(session)

@@ -258,11 +258,13 @@ def recorded_flight(recording: Recording, vehicle: str) -> RecordedFlight:
             if vx_m is not None and vy_m is not None:
                 result.virtual_x_m.append(vx_m)
                 result.virtual_y_m.append(vy_m)
-        if sample.kind in ("state", "setpoint") and t_s is not None:
-            surge, yaw_rate = _number(message, "surge_m_s"), _number(message, "yaw_rate_rad_s")
-            if surge is not None and yaw_rate is not None:
-                commands = setpoints if sample.kind == "setpoint" else state_commands
-                commands.append((t_s, surge, yaw_rate))
+        commands = [message] if sample.kind == "state" else telemetry_schema.setpoints_in(message)
+        for command in commands:
+            command_t_s = _number(command, "t_s")
+            surge, yaw_rate = _number(command, "surge_m_s"), _number(command, "yaw_rate_rad_s")
+            if command_t_s is not None and surge is not None and yaw_rate is not None:
+                kept = state_commands if sample.kind == "state" else setpoints
+                kept.append((command_t_s, surge, yaw_rate))
         if sample.kind == "mission":
             waypoints = message["waypoints_ned_m"]
             assert isinstance(waypoints, list)  # the sample is valid

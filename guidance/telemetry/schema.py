@@ -15,6 +15,10 @@ Unknown fields are errors, except in events, which may carry extra flat fields
 (`EVENT_EXTRA_RULE`). Integers follow JSON Schema: a number with no fractional part (`2` or
 `2.0`). `validate(kind, message)` lists every problem; an empty list means the message
 conforms. `schema_markdown()` renders the tables that `docs/telemetry.md` carries.
+
+A `setpoint` message carries a batch: every command sent since the previous one, each an
+object with its own wall-clock stamp (`setpoints`), so the 50 Hz commands reach telemetry in
+a tenth as many messages.
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import Enum
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""2: a `setpoint` message carries a batch of setpoints (`setpoints`), not one."""
 
 KINDS = ("state", "setpoint", "mission", "event")
 
@@ -59,13 +64,14 @@ class FieldType(Enum):
     POINT = "[number, number, number or null]"
     POINTS = "array of [number, number, number or null]"
     COUNTS = "object of integers ≥ 0"
+    RECORDS = "array of objects"
 
 
 @dataclass(frozen=True)
 class Field:
     """One field of a message. `minimum`/`maximum` bound numbers and integers; `choices`
     restricts a string; `pattern` is a regular expression a string must match; `optional`
-    fields may be left out (only in events)."""
+    fields may be left out; `items` are the fields of each object of a `RECORDS` field."""
 
     name: str
     type: FieldType
@@ -76,6 +82,7 @@ class Field:
     pattern: str = ""
     minimum: float | None = None
     maximum: float | None = None
+    items: tuple[Field, ...] = ()
 
 
 NUM, INT, STR = FieldType.NUMBER, FieldType.INTEGER, FieldType.STRING
@@ -140,7 +147,10 @@ _STATE: tuple[Field, ...] = (
     ),
 )
 
-_SETPOINT: tuple[Field, ...] = (
+SETPOINT_SAMPLE: tuple[Field, ...] = (  # each object of a setpoint message's `setpoints`
+    Field(
+        "stamp_unix_s", NUM, "Wall-clock time the setpoint was sent, seconds since 1970.", minimum=0
+    ),
     Field("t_s", NUM, "Service time of the latest pose when it was sent.", nullable=True),
     Field("surge_m_s", NUM, "Surge speed sent (vx of SET_POSITION_TARGET_LOCAL_NED)."),
     Field("yaw_rate_rad_s", NUM, "Yaw rate sent."),
@@ -156,6 +166,16 @@ _SETPOINT: tuple[Field, ...] = (
     Field("reason", STR, "Why it was sent, e.g. `track`, `done`, `hold`, `fault`, `shutdown`."),
     Field("target_x_m", NUM, "The moving point north (before any lead).", nullable=True),
     Field("target_y_m", NUM, "The moving point east (before any lead).", nullable=True),
+)
+
+_SETPOINT: tuple[Field, ...] = (
+    Field(
+        "setpoints",
+        FieldType.RECORDS,
+        "Every setpoint sent since the previous `setpoint` message, oldest first (at least"
+        " one). A batch goes out at `state_rate_hz`, and at once when the reason changes.",
+        items=SETPOINT_SAMPLE,
+    ),
 )
 
 _MISSION: tuple[Field, ...] = (
@@ -187,6 +207,15 @@ FIELDS: Mapping[str, tuple[Field, ...]] = {
     "mission": _MISSION,
     "event": _EVENT,
 }
+
+
+def setpoints_in(message: Mapping[str, object] | None) -> list[dict[str, object]]:
+    """The setpoints a `setpoint` message carries, oldest first ([] for any other message or
+    a malformed batch); each is an object of the fields of `schema.SETPOINT_SAMPLE`."""
+    batch = message.get("setpoints") if message is not None else None
+    if not isinstance(batch, list):
+        return []
+    return [item for item in batch if isinstance(item, dict)]
 
 
 def fields(kind: str) -> tuple[Field, ...]:
@@ -290,9 +319,24 @@ _CHECKS: Mapping[FieldType, Callable[[object], str | None]] = {
 }
 
 
+def _records_problem(field: Field, value: object) -> str | None:
+    """None if `value` is a non-empty array of objects that each match `field.items`."""
+    if not isinstance(value, list | tuple) or not value:
+        return f"expected a non-empty array of objects, got {_json_type(value) if value else '[]'}"
+    for index, item in enumerate(value):
+        if not isinstance(item, Mapping):
+            return f"[{index}]: expected an object, got {_json_type(item)}"
+        problems = _object_problems(field.items, item, extra_allowed=False)
+        if problems:
+            return f"[{index}].{problems[0]}"
+    return None
+
+
 def _field_problem(field: Field, value: object) -> str | None:
     if value is None:
         return None if field.nullable else "must not be null"
+    if field.type is FieldType.RECORDS:
+        return _records_problem(field, value)
     problem = _CHECKS[field.type](value)
     if problem:
         return problem
@@ -345,8 +389,16 @@ def validate(kind: str, message: object) -> list[str]:
         return [f"unknown message kind {kind!r}; expected one of {', '.join(KINDS)}"]
     if not isinstance(message, Mapping):
         return [f"message: expected an object, got {_json_type(message)}"]
+    problems = _object_problems(fields(kind), message, extra_allowed=kind == "event")
+    return problems + _cross_problems(kind, message)
+
+
+def _object_problems(
+    spec: tuple[Field, ...], message: Mapping[str, object], *, extra_allowed: bool
+) -> list[str]:
+    """Every field of `spec` present (unless optional) and valid; other fields are errors,
+    or with `extra_allowed` checked against `EVENT_EXTRA_RULE`."""
     problems: list[str] = []
-    spec = fields(kind)
     for field in spec:
         if field.name in message:
             problem = _field_problem(field, message[field.name])
@@ -356,13 +408,13 @@ def validate(kind: str, message: object) -> list[str]:
             problems.append(f"{field.name}: required field is missing")
     known = {field.name for field in spec}
     for name in sorted(set(message) - known, key=str):
-        if kind != "event":
+        if not extra_allowed:
             problems.append(f"{name}: unknown field")
         else:
             problem = _extra_problem(str(name), message[name])
             if problem:
                 problems.append(_locate(str(name), problem))
-    return problems + _cross_problems(kind, message)
+    return problems
 
 
 def _markdown_row(field: Field) -> str:
@@ -385,7 +437,12 @@ def _markdown_row(field: Field) -> str:
 def schema_markdown() -> str:
     """Markdown tables of the envelope and of every kind's fields, for docs/telemetry.md."""
     lines: list[str] = []
-    sections = [("envelope (every message)", ENVELOPE)] + [(k, FIELDS[k]) for k in KINDS]
+    sections = [("envelope (every message)", ENVELOPE)]
+    for kind in KINDS:
+        sections.append((kind, FIELDS[kind]))
+        sections += [
+            (f"{kind}: each object of `{f.name}`", f.items) for f in FIELDS[kind] if f.items
+        ]
     for title, spec in sections:
         lines += [
             f"#### {title}",

@@ -27,6 +27,7 @@ from typing import Any
 import zenoh
 
 from guidance.protocol.mission import mission_items_from_local
+from guidance.telemetry.schema import setpoints_in
 from guidance.telemetry.session import ZenohStartError, close_session, open_session, undeclare
 from guidance.tools.ardusub_pilot import MODE_GUIDED, MODE_POSHOLD, Pilot, PoseSample
 from guidance.tools.ardusub_sitl import stop_process
@@ -121,11 +122,20 @@ class TelemetryLog:
             message = json.loads(sample.payload.to_string())
         except ValueError:
             return
+        received_s, received_unix_s = time.monotonic(), time.time()
+        entries = [(received_s, kind, message)]
+        if kind == "setpoint":  # a batch: each setpoint at its send time, on this clock
+            entries = [
+                (received_s - (received_unix_s - stamp), kind, sp)
+                for sp in setpoints_in(message)
+                if isinstance(stamp := sp.get("stamp_unix_s"), int | float)
+            ]
         with self.lock:
-            self.samples.append((time.monotonic(), kind, message))
+            self.samples.extend(entries)
 
     def of(self, kind: str, since_s: float = 0.0) -> list[tuple[float, dict[str, Any]]]:
-        """The samples of `kind` received since `since_s` (monotonic), with their times."""
+        """The samples of `kind` received since `since_s` (monotonic), with their times;
+        setpoints one by one, at the time the service sent them."""
         with self.lock:
             return [(t, msg) for t, k, msg in self.samples if k == kind and t >= since_s]
 
