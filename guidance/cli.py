@@ -53,9 +53,17 @@ def _register_without_tools(
     parser.set_defaults(handler=explain)
 
 
+DAEMON_COMMAND = "run"
+"""The daemon: it opens no TLS connection from Python (zenoh's TLS endpoints are its own, in
+Rust), so it runs without Python's `ssl` module, which asyncio would load for nothing: 4.5 MB
+of OpenSSL less in its memory, 15 ms less start-up (BENCHMARKS.md, section 4)."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     arguments = list(sys.argv[1:] if argv is None else argv)
     chosen = next((a for a in arguments if not a.startswith("-")), None)
+    if chosen == DAEMON_COMMAND and "asyncio" not in sys.modules:
+        sys.modules.setdefault("ssl", None)  # type: ignore[arg-type]  # asyncio runs without it
     args = build_parser(chosen if chosen in COMMAND_MODULES else None).parse_args(arguments)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,

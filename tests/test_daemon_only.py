@@ -47,3 +47,25 @@ def test_a_tools_command_says_what_to_install() -> None:
     assert "guidance plot needs the tools extra (matplotlib is not installed)" in result.stderr
     assert "pip install 'uuv-guidance[tools]'" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_the_daemon_imports_no_tls_and_the_other_commands_still_can() -> None:
+    # `guidance run` keeps Python's ssl (OpenSSL, 4.5 MB) out of the daemon; asyncio runs
+    # without it. Any other command imports what it likes.
+    probe = (
+        "import sys, contextlib\n"
+        "from guidance.cli import main\n"
+        "with contextlib.suppress(SystemExit):\n"
+        "    main(sys.argv[1:])\n"
+        "print('ssl loaded' if sys.modules.get('ssl') else 'no ssl')\n"
+    )
+    for command, expected in (("run", "no ssl"), ("watch", "ssl loaded")):
+        result = subprocess.run(
+            [sys.executable, "-c", probe, command, "--help"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
+        assert result.returncode == 0, result.stderr
+        assert result.stdout.strip().endswith(expected), (command, result.stdout[-200:])

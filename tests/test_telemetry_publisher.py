@@ -21,6 +21,7 @@ from guidance.config.tables import read_telemetry
 from guidance.config.toml_reader import ConfigError, Section
 from guidance.telemetry import schema as telemetry_schema
 from guidance.telemetry.publisher import SampleThrottle, Telemetry, TelemetryConfig, message_key
+from guidance.telemetry.session import session_config
 from guidance.telemetry.subscriber import ALIVE, GONE, TelemetrySample, TelemetrySubscription
 from guidance.tools.ports import free_tcp_port
 
@@ -402,3 +403,9 @@ def test_the_sample_throttle_restarts_after_a_pause_or_a_clock_step_back() -> No
     assert not throttle.due(5.05) and throttle.due(5.1)
     assert throttle.due(1.0)  # clock stepped back
     assert not throttle.due(1.05) and throttle.due(1.1)
+
+
+def test_the_zenoh_sessions_keep_out_of_shared_memory() -> None:
+    # With it on, zenoh maps and locks 16 MB of /dev/shm once a local peer connects.
+    config = session_config("peer", ["tcp/127.0.0.1:0"], [])
+    assert config.get_json("transport/shared_memory/enabled") == "false"

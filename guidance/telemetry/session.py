@@ -38,7 +38,9 @@ class ZenohStartError(RuntimeError):
 
 
 def session_config(mode: str, listen: Sequence[str], connect: Sequence[str]) -> zenoh.Config:
-    """A zenoh configuration with the given mode and endpoints and multicast scouting off.
+    """A zenoh configuration with the given mode and endpoints, multicast scouting off and
+    shared memory off (with it on, zenoh maps and locks a 16 MB segment in /dev/shm as soon
+    as a peer on the same machine connects, for messages of a few hundred bytes).
 
     An empty `listen` means the session listens nowhere (it only connects out). Endpoints
     that cannot be reached yet are retried in the background (`_CONNECT_RETRY`), except in
@@ -50,6 +52,7 @@ def session_config(mode: str, listen: Sequence[str], connect: Sequence[str]) -> 
     try:
         config.insert_json5("mode", json.dumps(mode))
         config.insert_json5("scouting/multicast/enabled", "false")
+        config.insert_json5("transport/shared_memory/enabled", "false")
         config.insert_json5("listen/endpoints", json.dumps(list(listen)))
         config.insert_json5("connect/endpoints", json.dumps(list(connect)))
         config.insert_json5("connect/retry", _CONNECT_RETRY)
