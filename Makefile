@@ -42,7 +42,7 @@ reliability: $(STAMP)
 	$(BIN)/python tests/reliability_report.py
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/run_all.py
+	ARDUSUB_SITL="$(if $(ARDUSUB_SITL),$(abspath $(ARDUSUB_SITL)))" $(BIN)/python benchmarks/run_all.py
 
 clean:
 	rm -rf $(VENV) out .mypy_cache .pytest_cache .ruff_cache .hypothesis

@@ -38,6 +38,7 @@ from typing import Any, ClassVar, cast
 from benchlib import BENCH_DIR, LOOPBACK, Child, free_port
 from probes import Metronome, PingPong, RoundTrips, local_position, now_ns
 
+from guidance.cli import DAEMON_ONLY_SCRIPT
 from guidance.control.kinematics import propagate
 from guidance.control.values import Pose
 from guidance.link import MavMessage
@@ -65,6 +66,13 @@ def survey_waypoints(
     return points
 
 
+def survey_of(waypoints: int) -> list[tuple[float, float]]:
+    """A survey of `waypoints` waypoints (even), its legs closer together as it grows, so that
+    even 10 000 waypoints stay within 2.5 km of the origin."""
+    legs = max(waypoints // 2, 1)
+    return survey_waypoints(legs=legs, step_m=min(2.0, 2500.0 / legs))
+
+
 class BenchAutopilot(asyncio.DatagramProtocol):
     """See the module docstring. The pose stream keeps to `grid_origin_s + grid_phase_s +
     k / rate` (from when it starts, without an origin); ATTITUDE goes `attitude_lead_s`
@@ -76,11 +84,12 @@ class BenchAutopilot(asyncio.DatagramProtocol):
         attitude_lead_s: float,
         grid_origin_s: float | None = None,
         grid_phase_s: float = 0.0,
+        waypoints: list[tuple[float, float]] | None = None,
     ) -> None:
         self.mav: Any = m.MAVLink(None, SYSTEM, COMPONENT)
         self.mav.robust_parsing = True
         self.trips = RoundTrips()
-        self.items = mission_items_from_local(survey_waypoints(), ORIGIN)
+        self.items = mission_items_from_local(waypoints or survey_waypoints(), ORIGIN)
         self.attitude_lead_s = attitude_lead_s
         self.pose = Pose(0.0, 0.0, 0.0)
         self.surge_m_s = self.yaw_rate_rad_s = 0.0
@@ -307,12 +316,17 @@ async def flown_service(
     attitude_lead_s: float = 0.005,
     grid_origin_s: float | None = None,
     grid_phase_s: float = 0.0,
+    waypoints: list[tuple[float, float]] | None = None,
+    daemon_only: bool = False,
 ) -> AsyncIterator[FlownService]:
-    """`python -m guidance run` against a `BenchAutopilot`; with `telemetry`, the service
-    publishes on a free loopback port and a subscriber process counts what arrives."""
+    """`python -m guidance run` against a `BenchAutopilot` (flying `waypoints`, by default
+    an 80-waypoint survey); with `telemetry`, the service publishes on a free loopback port
+    and a subscriber process counts what arrives; with `daemon_only`, the packages of the
+    tools extra cannot be imported, as on a daemon-only install."""
     autopilot, port = await BenchAutopilot.listen(
-        attitude_lead_s=attitude_lead_s, grid_origin_s=grid_origin_s, grid_phase_s=grid_phase_s
-    )
+        attitude_lead_s=attitude_lead_s, grid_origin_s=grid_origin_s, grid_phase_s=grid_phase_s,
+        waypoints=waypoints,
+    )  # fmt: skip
     sink: Child | None = None
     service: Child | None = None
     with tempfile.TemporaryDirectory(prefix="bench-service-") as tmp:
@@ -321,7 +335,8 @@ async def flown_service(
         config.write_text(service_toml(port, pose_rate_hz, endpoint))
         try:
             started_ns = now_ns()
-            service = await Child.start("-m", "guidance", "run", "--config", str(config))
+            launcher = ("-c", DAEMON_ONLY_SCRIPT) if daemon_only else ("-m", "guidance")
+            service = await Child.start(*launcher, "run", "--config", str(config))
             if endpoint is not None:
                 sink = await Child.start(str(BENCH_DIR / "telemetry_sink.py"), endpoint)
                 await sink.wait_line("sink: ready")

@@ -14,7 +14,7 @@ import platform
 import socket
 import statistics
 import sys
-from collections.abc import AsyncIterator, Iterator, Sequence
+from collections.abc import AsyncIterator, Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,12 +83,17 @@ def load_line() -> str:
     return f"(load average now {one:.2f}, 5 min {five:.2f})"
 
 
-def options(description: str) -> argparse.Namespace:
-    """The command line every benchmark script shares: `--quick` for a smoke run."""
+def options(
+    description: str, more: Callable[[argparse.ArgumentParser], None] | None = None
+) -> argparse.Namespace:
+    """The command line every benchmark script shares: `--quick` for a smoke run, and the
+    script's own options if `more` adds them to the parser."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument(
         "--quick", action="store_true", help="a tiny run that only shows the script works"
     )
+    if more is not None:
+        more(parser)
     return parser.parse_args()
 
 

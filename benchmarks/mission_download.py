@@ -1,7 +1,7 @@
 """How long the mission client takes to move a mission over loopback UDP.
 
 Uploads a mission of N items (home included) with `guidance.protocol.mission_client` and downloads
-it back, one request at a time as the spec's client does, against the SITL stub:
+it back (the client's default window of outstanding requests), against the SITL stub:
 
 - as a separate process (`python -m sitl`), which stores at most 655 items like the
   real ArduSub SITL (600 items: 2.5 s with MAVSDK, 3.1-3.5 s with a

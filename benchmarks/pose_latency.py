@@ -15,8 +15,10 @@ whose figures are the work of the peer and a context switch, without waking an i
 For each peer the CPU its process used is printed too, per round trip.
 
 The service flies a long survey (it tracks throughout); its ATTITUDE goes half a slot
-before each LOCAL_POSITION_NED, and one more service gets them back to back, as the SITL
-stub and ArduSub send them.
+before each LOCAL_POSITION_NED, and more services get them back to back, as the SITL
+stub and ArduSub send them: with telemetry off and on, and on missions of 4, 1000 and
+10 000 waypoints (how the cost of a pose grows with the mission). The windows are repeated:
+the CPU per pose is given as the median and the highest of them.
 
     .venv/bin/python benchmarks/pose_latency.py [--quick]
 """
@@ -25,11 +27,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import statistics
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, cast
 
-from bench_autopilot import flown_service, tracking
+from bench_autopilot import flown_service, survey_of, tracking
 from benchlib import (
     BENCH_DIR,
     LOOPBACK,
@@ -51,12 +54,30 @@ FLOORS = (
     ("asyncio", "pymavlink parse + pack in an asyncio datagram protocol"),
     ("link", "pymavlink parse + pack through guidance.link (Link.recv)"),
 )
+
+
+@dataclass(frozen=True)
+class ServiceCase:
+    """A service flown at cadence: telemetry on or off, ATTITUDE back to back with the
+    position (as ArduSub and the stub send them) or half a slot before it, and the mission's
+    size (None: the bench autopilot's 80-waypoint survey)."""
+
+    label: str
+    telemetry: bool
+    attitude_with_pose: bool = False
+    waypoints: int | None = None
+
+
 SERVICES = (
-    # label, telemetry, ATTITUDE sent back to back with the position
-    ("service, telemetry off", False, False),
-    ("service, telemetry on + 1 subscriber", True, False),
-    ("service, telemetry off, ATTITUDE back to back", False, True),
+    ServiceCase("service, telemetry off", False),
+    ServiceCase("service, telemetry on + 1 subscriber", True),
+    ServiceCase("service, telemetry off, ATTITUDE back to back", False, True),
+    ServiceCase("service, telemetry on + 1 subscriber, ATTITUDE back to back", True, True),
+    ServiceCase("  the same, 4 waypoints", True, True, 4),
+    ServiceCase("  the same, 1000 waypoints", True, True, 1000),
+    ServiceCase("  the same, 10 000 waypoints", True, True, 10_000),
 )
+WARM_SERVICES = SERVICES[:2]
 
 
 class EchoPinger(asyncio.DatagramProtocol):
@@ -107,7 +128,8 @@ async def echo_peer(stack: contextlib.AsyncExitStack, kind: str) -> tuple[EchoPi
 
 @dataclass
 class Rung:
-    """One peer: its probes, and what was measured in the window."""
+    """One peer: its probes, and what was measured in its windows (the latencies of all of
+    them; the CPU per round trip of each)."""
 
     label: str
     trips: RoundTrips
@@ -116,20 +138,27 @@ class Rung:
     cpu_percent: float = 0.0
     latencies_us: tuple[float, ...] = ()
     unanswered: int = 0
+    cpu_per_trip_us: list[float] = field(default_factory=list)
 
     def open_window(self) -> None:
         self.trips.reset()
         self.cpu = CpuMeter(self.pid)
 
-    def close_window(self) -> None:
+    def close_window(self, window_s: float) -> None:
         assert self.cpu is not None
-        self.cpu_percent = self.cpu.percent()
-        self.latencies_us = tuple(self.trips.latencies_us())
-        self.unanswered = self.trips.unanswered
+        percent = self.cpu.percent()
+        latencies = tuple(self.trips.latencies_us())
+        windows = len(self.cpu_per_trip_us)
+        self.cpu_percent = (self.cpu_percent * windows + percent) / (windows + 1)
+        if latencies:
+            self.cpu_per_trip_us.append(percent / 100.0 * window_s / len(latencies) * 1e6)
+        self.latencies_us += latencies
+        self.unanswered += self.trips.unanswered
 
 
-async def at_cadence(duration_s: float, warmup_s: float) -> list[Rung]:
-    """Every peer probed at RATE_HZ at once, each at its own phase of one grid."""
+async def at_cadence(duration_s: float, warmup_s: float, windows: int) -> list[Rung]:
+    """Every peer probed at RATE_HZ at once, each at its own phase of one grid, over
+    `windows` windows of `duration_s`."""
     loop = asyncio.get_running_loop()
     period_s = 1.0 / RATE_HZ
     slot_s = period_s / (len(FLOORS) + len(SERVICES))
@@ -145,24 +174,26 @@ async def at_cadence(duration_s: float, warmup_s: float) -> list[Rung]:
             stack.callback(metronome.stop)
             rungs.append(Rung(label, pinger.trips, pid))
         flights = []
-        for index, (label, telemetry, attitude_with_pose) in enumerate(SERVICES, start=len(FLOORS)):
+        for index, case in enumerate(SERVICES, start=len(FLOORS)):
             flown = await stack.enter_async_context(
                 flown_service(
-                    pose_rate_hz=RATE_HZ, telemetry=telemetry,
-                    attitude_lead_s=0.0 if attitude_with_pose else slot_s / 2,
+                    pose_rate_hz=RATE_HZ, telemetry=case.telemetry,
+                    attitude_lead_s=0.0 if case.attitude_with_pose else slot_s / 2,
                     grid_origin_s=grid_origin_s, grid_phase_s=index * slot_s,
+                    waypoints=survey_of(case.waypoints) if case.waypoints else None,
                 )
             )  # fmt: skip
             flights.append(flown)
-            rungs.append(Rung(label, flown.autopilot.trips, flown.service.pid))
+            rungs.append(Rung(case.label, flown.autopilot.trips, flown.service.pid))
         for flown in flights:
-            await tracking(flown)
+            await tracking(flown, timeout_s=60.0)
         await asyncio.sleep(warmup_s)
-        for rung in rungs:
-            rung.open_window()
-        await asyncio.sleep(duration_s)
-        for rung in rungs:
-            rung.close_window()
+        for _ in range(windows):
+            for rung in rungs:
+                rung.open_window()
+            await asyncio.sleep(duration_s)
+            for rung in rungs:
+                rung.close_window(duration_s)
     return rungs
 
 
@@ -183,15 +214,13 @@ async def _back_to_back(duration_s: float) -> list[Rung]:
             ping_pong.start()
             stack.callback(ping_pong.stop)
             rungs.append(await _window(Rung(label, pinger.trips, pid), duration_s))
-    for label, telemetry, attitude_with_pose in SERVICES:
-        if attitude_with_pose:
-            continue  # back to back, one pose in ten follows an ATTITUDE and is left out
-        async with flown_service(pose_rate_hz=RATE_HZ, telemetry=telemetry) as flown:
+    for case in WARM_SERVICES:  # back to back, one pose in ten follows an ATTITUDE
+        async with flown_service(pose_rate_hz=RATE_HZ, telemetry=case.telemetry) as flown:
             await tracking(flown)
             await asyncio.sleep(0.5)
             ping_pong = flown.autopilot.back_to_back()
             try:
-                rung = Rung(label, flown.autopilot.trips, flown.service.pid)
+                rung = Rung(case.label, flown.autopilot.trips, flown.service.pid)
                 rungs.append(await _window(rung, duration_s))
             finally:
                 ping_pong.stop()
@@ -202,38 +231,41 @@ async def _window(rung: Rung, duration_s: float) -> Rung:
     await asyncio.sleep(0.2)  # past the first probes
     rung.open_window()
     await asyncio.sleep(duration_s)
-    rung.close_window()
+    rung.close_window(duration_s)
     return rung
 
 
 def report(rungs: list[Rung], title: str, window_s: float) -> None:
     """One row per peer: latency, its ratios to the two floors, and the CPU the peer
-    process spent (percent of one core, and per round trip: its own cost of a pose)."""
+    process spent (percent of one core, and per round trip: its own cost of a pose, the
+    median and the highest of the windows)."""
     print(f"{title} {load_line()}")
     spreads = [Spread.of(rung.latencies_us) for rung in rungs]
     machine, library = spreads[0], spreads[1]
     print(
         f"  {'':62s} {'':44s} {'x machine':>10s} {'x library':>10s}"
-        f"  {'trips/s':>7s} {'peer cpu':>8s} {'per trip':>9s}"
+        f"  {'trips/s':>7s} {'peer cpu':>8s} {'per trip med/max':>17s}"
     )
     for rung, spread in zip(rungs, spreads, strict=True):
         extra = f", {rung.unanswered} unanswered" if rung.unanswered else ""
-        per_second = spread.n / window_s
-        cpu_per_trip_us = rung.cpu_percent / 100.0 / per_second * 1e6 if per_second else 0.0
+        per_second = spread.n / window_s / max(len(rung.cpu_per_trip_us), 1)
+        per_trip = rung.cpu_per_trip_us or [0.0]
         print(
             f"  {rung.label:62s} {spread.text('us')}"
             f"  {spread.median / machine.median:4.1f}/{spread.p99 / machine.p99:<4.1f}"
             f" {spread.median / library.median:4.1f}/{spread.p99 / library.p99:<4.1f}"
-            f"  {per_second:7.0f} {rung.cpu_percent:6.1f} % {cpu_per_trip_us:6.0f} us{extra}"
+            f"  {per_second:7.0f} {rung.cpu_percent:6.1f} %"
+            f" {statistics.median(per_trip):6.0f}/{max(per_trip):<6.0f}us{extra}"
         )
 
 
 async def main() -> None:
     args = options(__doc__ or "")
-    cadence_s, warmup_s, warm_s = (1.0, 0.5, 0.3) if args.quick else (10.0, 2.0, 2.0)
-    cadence = await at_cadence(cadence_s, warmup_s)
+    cadence_s, windows, warmup_s, warm_s = (1.0, 1, 0.5, 0.3) if args.quick else (6.0, 5, 3.0, 2.0)
+    cadence = await at_cadence(cadence_s, warmup_s, windows)
     title = (
-        f"pose-to-setpoint latency at {RATE_HZ:.0f} Hz, every peer in the same {cadence_s:.0f} s"
+        f"pose-to-setpoint latency at {RATE_HZ:.0f} Hz, every peer in the same {windows} windows"
+        f" of {cadence_s:.0f} s"
     )
     report(cadence, title, cadence_s)
     title = f"back to back (warm), {warm_s:.1f} s each, the peer and the prober on one CPU"

@@ -5,11 +5,14 @@ another's threads, sockets or garbage), and prints their figures as they come:
 
 1. controller_step.py     mean cost of a control step (batches), path sample, 10 000 waypoints
 2. controller_cost.py     single control steps and the shunting layer: median and p99
-3. pose_latency.py        pose-to-setpoint latency through the service against the floors
+3. pose_latency.py        pose-to-setpoint latency and CPU per pose against the floors, and
+                          on missions of 4, 1000 and 10 000 waypoints
 4. loop_timing.py         setpoint interval jitter at 20 and 50 Hz, idle and one core loaded
-5. service_resources.py   CPU, RSS and start-up of the service flying at 20 Hz
-6. mission_vs_mavsdk.py   mission download, 10 / 100 / 1000 waypoints, against MAVSDK
+5. service_resources.py   CPU, RSS and start-up of the service flying at 50 Hz, import times
+6. mission_vs_mavsdk.py   mission download, 10 / 100 / 1000 waypoints from the stub and 600
+                          from the real ArduSub SITL (ARDUSUB_SITL), against MAVSDK
 7. simulation_speed.py    the paper's scenarios in process and through the MAVLink loop
+8. fleet.py               1-16 vehicles through one zenoh router: CPU, delivery, latency
 
     .venv/bin/python benchmarks/run_all.py            # a few minutes on 2 cores
     .venv/bin/python benchmarks/run_all.py --quick    # seconds: shows every script works
@@ -33,6 +36,7 @@ SCRIPTS = (
     "service_resources",
     "mission_vs_mavsdk",
     "simulation_speed",
+    "fleet",
 )
 WITHOUT_QUICK = frozenset({"controller_step"})  # it has no --quick; skipped by a quick run
 

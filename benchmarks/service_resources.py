@@ -1,13 +1,17 @@
 """What the service costs while it flies, and how soon it flies.
 
-- CPU (percent of one core, from /proc) and memory (RSS now and its peak) of the service
-  process flying at 20 Hz with telemetry on and a subscriber process, next to the same
-  service with telemetry off; both fly at once against bench autopilots, 25 ms apart.
+- CPU (percent of one core, from /proc) and memory (RSS now and its peak, and PSS, which
+  shares the pages of libraries other processes map too) of the service process flying at
+  50 Hz with telemetry on and a subscriber process, the same with the tools extra
+  unimportable (a daemon-only install), and with telemetry off; all fly at once against
+  bench autopilots, on one grid at their own phases.
 - Start-up, over repeated launches of `python -m guidance run` with the autopilot already
   there: from the launch to the first datagram of the service (interpreter, imports,
   configuration, link), from the autopilot's first HEARTBEAT to the first setpoint (lock
   on, stream and origin requests, an 81-item mission download, first pose), and the two
-  together.
+  together. The package's bytecode is compiled first, as pip does when it installs (this
+  machine's PYTHONDONTWRITEBYTECODE=1 would otherwise have every launch compile the
+  sources), and the slowest imports of `guidance run` are listed (`python -X importtime`).
 
     .venv/bin/python benchmarks/service_resources.py [--quick]
 """
@@ -16,12 +20,16 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
+import subprocess
+import sys
 from dataclasses import dataclass
 
 from bench_autopilot import flown_service, tracking
-from benchlib import CpuMeter, Spread, load_line, memory_mb, options
+from benchlib import ROOT, CpuMeter, Spread, load_line, memory_mb, options
 
-RATE_HZ = 20.0
+RATE_HZ = 50.0
+IMPORTS_LISTED = 12
 
 
 @dataclass(frozen=True)
@@ -30,22 +38,28 @@ class Cost:
     cpu_percent: float
     rss_mb: float
     peak_rss_mb: float
+    pss_mb: float
     setpoints_per_s: float  # as they arrived at the autopilot
 
 
 async def flying_cost(duration_s: float, warmup_s: float) -> tuple[list[Cost], str]:
     """What each service cost over `duration_s`, and what its telemetry subscriber said."""
     origin_s = asyncio.get_running_loop().time()
-    cases = (("telemetry on + 1 subscriber", True), ("telemetry off", False))
+    cases = (
+        ("telemetry on + 1 subscriber", True, False),
+        ("  the same, daemon-only install", True, True),
+        ("telemetry off", False, False),
+    )
+    slot_s = 1.0 / RATE_HZ / len(cases)
     async with contextlib.AsyncExitStack() as stack:
         flights = [
             await stack.enter_async_context(
                 flown_service(
                     pose_rate_hz=RATE_HZ, telemetry=telemetry, grid_origin_s=origin_s,
-                    grid_phase_s=0.025 * index,
+                    grid_phase_s=slot_s * index, attitude_lead_s=0.0, daemon_only=daemon_only,
                 )
             )
-            for index, (_, telemetry) in enumerate(cases)
+            for index, (_, telemetry, daemon_only) in enumerate(cases)
         ]  # fmt: skip
         for flown in flights:
             await tracking(flown)
@@ -56,16 +70,42 @@ async def flying_cost(duration_s: float, warmup_s: float) -> tuple[list[Cost], s
         await asyncio.sleep(duration_s)
         costs = [
             Cost(
-                label, meter.percent(), *memory_mb(flown.service.pid),
+                label, meter.percent(), *memory_mb(flown.service.pid), pss_mb(flown.service.pid),
                 (len(flown.autopilot.trips.latencies_us()) + flown.autopilot.trips.extra_replies)
                 / duration_s,
             )
-            for (label, _), meter, flown in zip(cases, meters, flights, strict=True)
+            for (label, _, _), meter, flown in zip(cases, meters, flights, strict=True)
         ]  # fmt: skip
     sink = flights[0].sink
     assert sink is not None
     received = next((line for _, line in sink.lines if line.startswith("sink: received")), "")
     return costs, received
+
+
+def pss_mb(pid: int) -> float:
+    """Proportional set size: private pages, and shared ones divided among their users."""
+    with open(f"/proc/{pid}/smaps_rollup") as rollup:
+        for line in rollup:
+            if line.startswith("Pss:"):
+                return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+def slowest_imports(count: int) -> list[tuple[float, str]]:
+    """The `count` modules of `guidance run` that take longest to import, with their
+    children (`python -X importtime`), milliseconds."""
+    result = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "guidance", "run", "--help"],
+        capture_output=True, text=True, check=True, cwd=ROOT,
+    )  # fmt: skip
+    rows = []
+    for line in result.stderr.splitlines():
+        if line.startswith("import time:") and "|" in line and "cumulative" not in line:
+            _, cumulative, name = line.split("|")
+            rows.append((int(cumulative) / 1000.0, name.rstrip()))
+    total = sum(ms for ms, name in rows if not name.startswith("  "))  # one space: top level
+    top = sorted(((ms, name.strip()) for ms, name in rows), reverse=True)[:count]
+    return [(total, "(all imports)"), *top]
 
 
 async def start_up() -> tuple[float, float, float]:
@@ -90,11 +130,12 @@ async def main() -> None:
     print(f"service resources flying at {RATE_HZ:.0f} Hz, {duration_s:.0f} s {load_line()}")
     for cost in costs:
         print(
-            f"  {cost.label:30s} CPU {cost.cpu_percent:5.1f} % of one core   RSS "
-            f"{cost.rss_mb:6.1f} MB (peak {cost.peak_rss_mb:6.1f} MB)   "
+            f"  {cost.label:32s} CPU {cost.cpu_percent:5.1f} % of one core   RSS "
+            f"{cost.rss_mb:5.1f} MB (peak {cost.peak_rss_mb:5.1f} MB, PSS {cost.pss_mb:5.1f} MB)  "
             f"{cost.setpoints_per_s:4.1f} setpoints/s on the wire"
         )
     print(f"  (the subscriber process: {received.removeprefix('sink: ')} telemetry samples)")
+    subprocess.run([sys.executable, "-m", "compileall", "-q", "guidance"], check=True, cwd=ROOT)
     times = [await start_up() for _ in range(launches)]
     print(f"service start-up, {launches} launches, telemetry on, autopilot present:")
     for index, label in enumerate(
@@ -105,6 +146,9 @@ async def main() -> None:
         )
     ):
         print(f"  {label:40s} {Spread.of([t[index] * 1000 for t in times]).text('ms', 0, 5)}")
+    print("slowest imports of `guidance run` (cumulative, python -X importtime):")
+    for milliseconds, name in slowest_imports(IMPORTS_LISTED):
+        print(f"  {milliseconds:6.1f} ms  {name}")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,15 @@ from collections.abc import Sequence
 COMMAND_MODULES: tuple[str, ...] = ("run", "demo", "reproduce", "watch", "record", "plot", "router")
 TOOLS_EXTRA = frozenset({"mavsdk", "numpy", "matplotlib"})
 """The packages of the `tools` extra: a daemon-only install has none of them."""
+DAEMON_ONLY_SCRIPT = (
+    "import sys\n"
+    f"for name in {sorted(TOOLS_EXTRA)!r}:\n"
+    "    sys.modules[name] = None\n"
+    "from guidance.cli import main\n"
+    "sys.exit(main(sys.argv[1:]))\n"
+)
+"""`python -c DAEMON_ONLY_SCRIPT COMMAND ...`: the command line as a daemon-only install runs
+it, the tools extra unimportable (for the tests and benchmarks of such an install)."""
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:

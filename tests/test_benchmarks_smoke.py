@@ -17,6 +17,7 @@ import pytest
 
 from guidance.config.scenario import SCENARIO_NAMES
 from guidance.control.factory import CONTROLLER_NAMES
+from guidance.protocol.mission_client import DOWNLOAD_WINDOW
 
 BENCH_DIR = Path(__file__).resolve().parent.parent / "benchmarks"
 NUMBER = r"[0-9]+(?:\.[0-9]+)?"
@@ -57,10 +58,12 @@ def test_pose_latency_answers_every_peer_at_cadence_and_back_to_back() -> None:
     for label in ("bare UDP echo", "pymavlink parse 1 + pack 1", "through guidance.link"):
         assert figures(cadence, label)[0] >= 25  # 50 Hz for 1 s, most of them answered
         assert figures(warm, label)[0] >= 25  # back to back: many more in 0.3 s
-    services = figures(cadence, "service, telemetry")
-    assert len(services) == 3 and min(services) >= 25
+    services = figures(cadence, "service, telemetry") + figures(cadence, "  the same, ")
+    assert len(services) == 7 and min(services) >= 25  # 4, 1000, 10 000 waypoints among them
     assert len(figures(warm, "service, telemetry")) == 2
     assert "x machine" in output and "x library" in output
+    per_pose = re.findall(rf" ({NUMBER})/({NUMBER}) *us", cadence)
+    assert len(per_pose) == 11 and all(float(a) <= float(b) for a, b in per_pose)  # median, max
 
 
 def test_loop_timing_covers_both_rates_idle_and_loaded() -> None:
@@ -83,13 +86,20 @@ def test_service_resources_reports_cpu_memory_and_start_up() -> None:
     )
     assert match, output
     assert float(match[1]) > 10.0  # a Python process with pymavlink and zenoh loaded
+    assert re.search(rf"daemon-only install +CPU +{NUMBER} % .* PSS +{NUMBER} MB", output)
     assert figures(output, "autopilot HEARTBEAT -> first setpoint") == [1]
+    imports = re.findall(rf"^ +({NUMBER}) ms  (\S+)", output.split("slowest imports")[1], re.M)
+    assert len(imports) == 13 and imports[0][1] == "(all"  # the total, then the slowest 12
 
 
-def test_mission_download_compares_with_mavsdk() -> None:
+def test_mission_download_compares_both_windows_with_mavsdk() -> None:
     output = run_quick("mission_vs_mavsdk.py")
-    assert figures(output, "guidance.protocol.mission_client") == [1]
-    assert figures(output, "MAVSDK MissionRaw") == [1]
+    for label in ("ours, window 1", f"ours, window {DOWNLOAD_WINDOW}", "MAVSDK MissionRaw"):
+        assert figures(output, label) == [1, 1]  # 10 and 100 waypoints, one round each
+    assert len(re.findall(rf"  / MAVSDK {NUMBER}$", output, re.MULTILINE)) == 4
+    fits = re.findall(rf"^ +(.+?) +per item +-?{NUMBER} ms  fixed +-?{NUMBER} ms$", output, re.M)
+    assert fits == ["this client, window 1", f"this client, window {DOWNLOAD_WINDOW}", "MAVSDK"]
+    assert "from the real ArduSub SITL: skipped (--quick)" in output
 
 
 def test_simulation_speed_in_process_and_through_mavlink() -> None:
@@ -123,9 +133,42 @@ def test_soak_reports_resources_gaps_and_that_every_setpoint_arrived(tmp_path: P
     summary = json.loads((tmp_path / "soak.json").read_text())["summary"]
     assert summary["setpoints_sent"] == summary["setpoints_received"] > 1000
     assert summary["missions_done"] >= 1  # the survey was flown again after it was done
-    assert summary["recording_bad_lines"] == [] and summary["recording_lines"] > 1000
+    # state and setpoint batches at 10 Hz each for 15 s of wall time
+    assert summary["recording_bad_lines"] == [] and summary["recording_lines"] > 200
     assert summary["recording_last_state"]["state"] == "stopped"
     assert summary["fds_after_warmup_min"] > 0 and summary["rss_mb_end"] > 10.0
     assert "all reached the vehicle" in result.stdout
     assert (tmp_path / "soak.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not (tmp_path / "recording.jsonl").exists()  # removed unless --keep-logs
+
+
+def test_fleet_reports_cpu_delivery_and_latency_per_size_and_leaves_no_process(
+    tmp_path: Path,
+) -> None:
+    figure = tmp_path / "fleet.png"
+    result = subprocess.run(
+        [sys.executable, str(BENCH_DIR / "fleet.py"), "--quick", "--plot", str(figure)],
+        cwd=BENCH_DIR.parent, capture_output=True, text=True, timeout=TIMEOUT_S, check=False,
+    )  # fmt: skip
+    output = result.stdout
+    assert result.returncode == 0, f"fleet.py failed:\n{output}\n{result.stderr}"
+    rows = re.findall(rf"^ +([0-9]+)(?: +(?:{NUMBER}|nan)){{15}}$", output, re.MULTILINE)
+    assert rows == ["1", "2"], output  # one table row per fleet size
+    assert len(figures(output, "end-to-end latency at the recorder")) == 2
+    for received, expected in re.findall(r"delivered ([0-9]+)/([0-9]+)", output):
+        assert int(expected) > 0 and int(received) > 0
+    assert re.search(r"the machine (runs out at N = [12]|did not run out up to N = 2)", output)
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    match = re.search(r"router \((?P<router>\S+)\).* files in (?P<workdir>\S+)$", output, re.M)
+    assert match, output
+    assert "stopped every process of the fleet\n" in output
+    assert not Path(match["workdir"]).exists()
+    leftovers = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            text = cmdline.read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue  # it exited meanwhile
+        if match["workdir"] in text or f"{match['router']} " in text:
+            leftovers.append(text)
+    assert not leftovers, leftovers

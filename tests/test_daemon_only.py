@@ -6,19 +6,12 @@ from __future__ import annotations
 import subprocess
 import sys
 
-# The tools extra made unimportable, as on a vehicle computer that installed the daemon only.
-WITHOUT_TOOLS = (
-    "import sys\n"
-    "for name in ('matplotlib', 'numpy', 'mavsdk'):\n"
-    "    sys.modules[name] = None\n"
-    "from guidance.cli import main\n"
-    "sys.exit(main(sys.argv[1:]))\n"
-)
+from guidance.cli import DAEMON_ONLY_SCRIPT  # the tools extra made unimportable
 
 
 def guidance(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-c", WITHOUT_TOOLS, *args],
+        [sys.executable, "-c", DAEMON_ONLY_SCRIPT, *args],
         capture_output=True,
         text=True,
         timeout=60,

@@ -2,12 +2,13 @@
 
 The responder (`FakeArduPilot`) is the far end of the client's state machine, as ArduPilot's
 MissionItemProtocol behaves: seq 0 is home and counted, downloads return home at seq 0
-whatever was uploaded, a wrong item during an upload gets MISSION_ACK INVALID_SEQUENCE and
+whatever was uploaded, every item request is answered on its own (several may be
+outstanding), a wrong item during an upload gets MISSION_ACK INVALID_SEQUENCE and
 the upload carries on, an item once the upload is over gets MAV_MISSION_ERROR, the
 autopilot re-requests an item that did not come. It runs over an in-memory link with loss
 injection for the state machine tests and over real UDP sockets on loopback for the
-end-to-end ones. The last tests use the project's SITL stub over UDP and TCP, with MAVSDK's
-MissionRaw as an independent ground station.
+end-to-end ones. The last tests use the project's SITL stub (in process, and as its own
+process) over UDP and TCP, with MAVSDK's MissionRaw as an independent ground station.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from guidance.link import (
 )
 from guidance.protocol.geodesy import GeoPoint
 from guidance.protocol.mission import (
+    MissionBusyError,
     MissionError,
     MissionItem,
     MissionWatcher,
@@ -45,6 +47,7 @@ from guidance.protocol.mission import (
     mission_items_from_local,
 )
 from guidance.protocol.mission_client import (
+    DOWNLOAD_WINDOW,
     MissionClient,
     MissionTimeouts,
     download_mission,
@@ -55,6 +58,7 @@ from guidance.protocol.mission_client import (
     upload_mission,
 )
 from sitl import SitlVehicle
+from sitl.process import SitlProcess
 
 ORIGIN = GeoPoint(-35.363261, 149.165230, 584.0)
 HOME = GeoPoint(-35.363262, 149.165231, 584.2)
@@ -63,7 +67,10 @@ AUTOPILOT = (1, 1)
 COMPANION = (1, 191)
 FAST = MissionTimeouts(list_timeout_s=0.05, item_timeout_s=0.05)
 FAST_UPLOAD = MissionTimeouts(list_timeout_s=0.05)  # a checking download at the spec's item wait
+STEADY = MissionTimeouts(item_timeout_s=0.5)  # only a lost item is overdue, on a busy machine too
 CANCELLED = 15
+DENIED = 14
+WINDOWS = [1, DOWNLOAD_WINDOW, 16]
 
 
 def wire(items: list[MissionItem]) -> list[MissionItem]:
@@ -94,6 +101,10 @@ class FakeArduPilot:
         self.received: list[Any] = []
         self.sent_acks: list[int] = []
         self.never_answer: set[int] = set()  # download: item seqs never sent
+        self.deaf_once: set[int] = set()  # download: the first request for these is lost
+        self.batch = 1  # download: hold requests until this many wait, answer newest first
+        self.refuse_items: int | None = None  # download: MISSION_ACK result for every request
+        self.stale_item_ack: int | None = None  # download: sent once before the first item
         self.silent = False  # answer nothing at all
         self.refuse_list: int | None = None  # MISSION_ACK result for MISSION_REQUEST_LIST
         self.legacy_items = False  # answer requests with MISSION_ITEM (float lat/lon)
@@ -107,6 +118,7 @@ class FakeArduPilot:
         self.before_reply: Callable[[Any], None] = lambda msg: None
         self._upload: list[MissionItem | None] | None = None
         self._upload_from: tuple[int, int] = (0, 0)
+        self._held: list[int] = []  # download: requests waiting for their batch
 
     def kinds(self, kind: str) -> list[Any]:
         return [msg for msg in self.received if msg.get_type() == kind]
@@ -150,7 +162,7 @@ class FakeArduPilot:
                     mavlink_dialect.MAVLink_mission_count_message(*to, len(self.items), 0)
                 )
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            self._send_item(to, msg.seq)
+            self._request_for(to, msg.seq)
         elif kind == "MISSION_COUNT":
             if msg.count > self.max_items:
                 self._ack(to, 4)  # MAV_MISSION_NO_SPACE
@@ -169,6 +181,22 @@ class FakeArduPilot:
             if self.clear_result == 0:
                 self.items = [home_item()]
             self._ack(to, self.clear_result)
+
+    def _request_for(self, to: tuple[int, int], seq: int) -> None:
+        if seq in self.deaf_once:
+            self.deaf_once.discard(seq)
+            return
+        if self.refuse_items is not None:
+            self._ack(to, self.refuse_items)
+            return
+        if self.stale_item_ack is not None:
+            self._ack(to, self.stale_item_ack)
+            self.stale_item_ack = None
+        self._held.append(seq)
+        if len(self._held) >= self.batch or len(self.items) - 1 in self._held:
+            for held in reversed(self._held):
+                self._send_item(to, held)
+            self._held.clear()
 
     def _send_item(self, to: tuple[int, int], seq: int) -> None:
         if seq in self.never_answer:
@@ -261,18 +289,139 @@ async def test_download_returns_every_item_with_the_vehicles_home_at_seq_0() -> 
     assert ack.type == 0
 
 
-async def test_download_survives_heavy_loss_both_ways() -> None:
+async def test_some_items_come_with_the_count_in_seq_order_those_past_the_end_left_out() -> None:
+    client_link, vehicle_link = memory_pair()
+    stored = mission_items(6)
+    async with (
+        running(FakeArduPilot(vehicle_link, stored)) as vehicle,
+        standalone_client(client_link, *AUTOPILOT) as client,
+    ):
+        count, items = await client.download_some([5, 2, 9])
+    assert count == 6
+    assert items == [vehicle.items[2], vehicle.items[5]]
+    assert [msg.seq for msg in vehicle.kinds("MISSION_REQUEST_INT")] == [5, 2]
+    (ack,) = vehicle.kinds("MISSION_ACK")
+    assert ack.type == 0
+
+
+@pytest.mark.parametrize("window", WINDOWS)
+async def test_download_survives_heavy_loss_both_ways(window: int) -> None:
     client_link, vehicle_link = memory_pair(loss=0.3, seed=7)
-    stored = mission_items(12)
+    stored = mission_items(40)
     async with running(FakeArduPilot(vehicle_link, stored)) as vehicle:
         items = await download_mission(
-            client_link, *AUTOPILOT, timeouts=dataclasses.replace(FAST, retries=25)
+            client_link, *AUTOPILOT, timeouts=dataclasses.replace(FAST, retries=25), window=window
         )
-    assert without_home(items) == without_home(stored)
-    assert len(vehicle.kinds("MISSION_REQUEST_INT")) > 12  # it took re-requests
+    assert items == vehicle.items
+    assert len(vehicle.kinds("MISSION_REQUEST_INT")) > 40  # it took re-requests
 
 
-async def test_download_drops_duplicates_stale_and_unrequested_items() -> None:
+async def test_a_window_of_requests_is_outstanding_at_once_and_answered_in_any_order() -> None:
+    """The vehicle holds the requests until four wait, then answers the newest first: the
+    client must have sent four without waiting, and take the items as they come."""
+    client_link, vehicle_link = memory_pair()
+    stored = mission_items(10)
+    vehicle = FakeArduPilot(vehicle_link, stored)
+    vehicle.batch = 4
+    async with running(vehicle):
+        items = await download_mission(client_link, *AUTOPILOT, timeouts=STEADY, window=4)
+    assert items == vehicle.items
+    requests = [msg.seq for msg in vehicle.kinds("MISSION_REQUEST_INT")]
+    assert sorted(requests) == list(range(10))  # each asked once: none was overdue
+    assert requests[:4] == [0, 1, 2, 3]
+    (ack,) = vehicle.kinds("MISSION_ACK")
+    assert ack.type == 0
+
+
+@pytest.mark.parametrize(
+    ("window", "order"),
+    [
+        (1, [0, 1, 2, 2, 3, 4, 5, 5, 6, 7, 8, 9]),  # the spec's: wait, ask again, go on
+        (4, [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 2, 5]),  # the others go on while 2 and 5 wait
+    ],
+)
+async def test_a_lost_request_is_asked_again_after_the_item_timeout(
+    window: int, order: list[int]
+) -> None:
+    client_link, vehicle_link = memory_pair()
+    stored = mission_items(10)
+    vehicle = FakeArduPilot(vehicle_link, stored)
+    vehicle.deaf_once = {2, 5}
+    async with running(vehicle):
+        items = await download_mission(client_link, *AUTOPILOT, timeouts=STEADY, window=window)
+    assert items == vehicle.items
+    assert [msg.seq for msg in vehicle.kinds("MISSION_REQUEST_INT")] == order
+
+
+@pytest.mark.parametrize("lossy_end", ["requests", "items"])
+async def test_a_window_recovers_lost_requests_and_lost_items(lossy_end: str) -> None:
+    """A third of the requests lost on the way out, or a third of the items on the way back:
+    each missing item is asked for again, each seq kept once, in seq order."""
+    client_link, vehicle_link = memory_pair(seed=3)
+    lossy = client_link if lossy_end == "requests" else vehicle_link
+    lossy.transport.loss = 0.33  # type: ignore[attr-defined]
+    stored = mission_items(60)
+    async with running(FakeArduPilot(vehicle_link, stored)) as vehicle:
+        items = await download_mission(
+            client_link, *AUTOPILOT, timeouts=dataclasses.replace(FAST, retries=25), window=8
+        )
+    assert items == vehicle.items
+    sent = client_link.stats.tx_messages  # MISSION_REQUEST_LIST, the item requests, the ACK
+    assert sent > 1 + 60 + 1  # some were asked for again
+
+
+async def test_items_answered_twice_are_kept_once() -> None:
+    client_link, vehicle_link = memory_pair()
+    stored = mission_items(20)
+    vehicle = FakeArduPilot(vehicle_link, stored)
+
+    def twice(msg: Any) -> None:
+        if msg.get_type() == "MISSION_REQUEST_INT":
+            vehicle_link.send(message_from_item(vehicle.items[msg.seq], *COMPANION, 0))
+
+    vehicle.before_reply = twice
+    vehicle.batch = 3  # and out of order
+    async with running(vehicle):
+        items = await download_mission(client_link, *AUTOPILOT, timeouts=STEADY, window=6)
+    assert items == vehicle.items
+    assert sorted(msg.seq for msg in vehicle.kinds("MISSION_REQUEST_INT")) == list(range(20))
+
+
+@pytest.mark.parametrize("window", WINDOWS)
+async def test_a_refusal_of_every_item_request_ends_the_download(window: int) -> None:
+    """ArduPilot refuses downloads while another link uploads: MAV_MISSION_DENIED, repeated
+    for the request sent again, is believed; the client stops asking."""
+    client_link, vehicle_link = memory_pair()
+    async with running(FakeArduPilot(vehicle_link, mission_items(30))) as vehicle:
+        vehicle.refuse_items = DENIED
+        with pytest.raises(MissionBusyError, match=r"refused at seq 0: MAV_MISSION_DENIED"):
+            await download_mission(client_link, *AUTOPILOT, timeouts=FAST, window=window)
+    requests = [msg.seq for msg in vehicle.kinds("MISSION_REQUEST_INT")]
+    assert requests.count(0) == 2 and len(requests) <= window + 1
+    assert not vehicle.kinds("MISSION_ACK")  # a refusal ends the transfer: nothing to cancel
+
+
+@pytest.mark.parametrize("window", WINDOWS)
+async def test_a_single_stale_refusal_among_the_items_does_not_end_the_download(
+    window: int,
+) -> None:
+    client_link, vehicle_link = memory_pair()
+    async with running(FakeArduPilot(vehicle_link, mission_items(8))) as vehicle:
+        vehicle.stale_item_ack = 1  # as if left over from an upload: MAV_MISSION_ERROR
+        items = await download_mission(client_link, *AUTOPILOT, window=window)
+    assert items == vehicle.items
+    requests = [msg.seq for msg in vehicle.kinds("MISSION_REQUEST_INT")]
+    assert requests.count(0) == 2 and sorted(set(requests)) == list(range(8))
+
+
+async def test_a_window_below_one_request_is_refused() -> None:
+    client_link, _ = memory_pair()
+    with pytest.raises(ValueError, match="at least 1"):
+        await download_mission(client_link, *AUTOPILOT, window=0)
+
+
+@pytest.mark.parametrize("window", WINDOWS)
+async def test_download_drops_duplicates_stale_and_unrequested_items(window: int) -> None:
     client_link, vehicle_link = memory_pair()
     stored = mission_items(8)
     vehicle = FakeArduPilot(vehicle_link, stored)
@@ -286,7 +435,7 @@ async def test_download_drops_duplicates_stale_and_unrequested_items() -> None:
 
     vehicle.before_reply = chaos
     async with running(vehicle):
-        items = await download_mission(client_link, *AUTOPILOT)
+        items = await download_mission(client_link, *AUTOPILOT, window=window)
     assert items == vehicle.items
 
 
@@ -323,15 +472,24 @@ async def test_download_ignores_other_systems_and_messages_for_others() -> None:
     assert items == vehicle.items
 
 
-async def test_an_item_that_never_comes_fails_cleanly_and_cancels() -> None:
+@pytest.mark.parametrize(
+    ("window", "order"),
+    [
+        (1, [0, 1, 2, 2, 2, 2, 2, 2]),  # one at a time
+        (4, [0, 1, 2, 3, 4, 2, 2, 2, 2, 2]),  # the others asked for meanwhile
+    ],
+)
+async def test_an_item_that_never_comes_fails_cleanly_and_cancels(
+    window: int, order: list[int]
+) -> None:
     client_link, vehicle_link = memory_pair()
     async with running(FakeArduPilot(vehicle_link, mission_items(5))) as vehicle:
         vehicle.never_answer = {2}
         with pytest.raises(MissionError, match="MISSION_ITEM_INT seq 2 of 5 after 5 retries"):
-            await download_mission(client_link, *AUTOPILOT, timeouts=FAST)
+            await download_mission(client_link, *AUTOPILOT, timeouts=FAST, window=window)
         await eventually(lambda: bool(vehicle.kinds("MISSION_ACK")))
     requests = [msg.seq for msg in vehicle.kinds("MISSION_REQUEST_INT")]
-    assert requests.count(2) == 6 and sorted(requests) == requests and requests[-1] == 2
+    assert requests == order
     assert [ack.type for ack in vehicle.kinds("MISSION_ACK")] == [CANCELLED]
 
 
@@ -386,6 +544,21 @@ async def test_a_closed_link_ends_the_download_with_a_reason() -> None:
         asyncio.get_running_loop().call_later(0.1, client_link.close)
         with pytest.raises(MissionError, match="link closed"):
             await download_mission(client_link, *AUTOPILOT)
+
+
+@pytest.mark.parametrize("window", WINDOWS)
+async def test_a_link_closed_among_the_items_ends_the_download_with_a_reason(window: int) -> None:
+    client_link, vehicle_link = memory_pair()
+    async with running(FakeArduPilot(vehicle_link, mission_items(40))) as vehicle:
+        vehicle.never_answer = {3}
+        patient = MissionTimeouts(item_timeout_s=60.0)  # only the closing can end it soon
+        task = asyncio.create_task(
+            download_mission(client_link, *AUTOPILOT, timeouts=patient, window=window)
+        )
+        await eventually(lambda: any(m.seq == 3 for m in vehicle.kinds("MISSION_REQUEST_INT")))
+        client_link.close()
+        with pytest.raises(MissionError, match="link closed"):  # read or sent, whichever first
+            await asyncio.wait_for(task, 30.0)
 
 
 async def test_a_cancelled_download_tells_the_autopilot() -> None:
@@ -674,6 +847,33 @@ async def test_the_watcher_notices_another_ground_stations_upload_to_the_stub() 
     mission = mission_from_items(after, scenario.origin, max_range_m=100.0, min_waypoints=2)
     assert_near(mission.waypoints_m, list(scenario.waypoints_m))
     assert mission.leg_speeds_m_s == pytest.approx((0.4, 0.4, None, 0.6, 0.6))
+
+
+async def test_a_windowed_download_from_the_stub_process_over_udp() -> None:
+    """The stub as its own process, as ArduPilot serves downloads: every request of a burst
+    answered, in the order sent; then windowed downloads of 400 items get them all."""
+    stored = mission_items(400)
+    async with SitlProcess(["--link", "udpin:127.0.0.1:0"]) as stub:
+        link = await open_link(client_url(stub.links[0]), *COMPANION)
+        try:
+            await upload_mission(link, *AUTOPILOT, stored)
+            for seq in range(30):
+                link.send(mavlink_dialect.MAVLink_mission_request_int_message(*AUTOPILOT, seq, 0))
+            answered: list[int] = []
+            async with asyncio.timeout(10.0):
+                while len(answered) < 30:
+                    msg = await link.recv()
+                    if msg.get_type() == "MISSION_ITEM_INT":
+                        answered.append(msg.seq)
+            downloads = {w: await download_mission(link, *AUTOPILOT, window=w) for w in (8, 1)}
+        finally:
+            link.close()
+    assert answered == list(range(30))
+    for items in downloads.values():
+        assert [(i.seq, i.command, i.x, i.y) for i in items[1:]] == [
+            (i.seq, i.command, i.x, i.y) for i in stored[1:]
+        ]
+    assert downloads[8] == downloads[1]
 
 
 def as_mavsdk(item: MissionItem) -> MavsdkItem:

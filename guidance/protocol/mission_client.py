@@ -9,8 +9,21 @@ Timeouts and retries are a `MissionTimeouts`, by default the spec's: 1500 ms for
 for every step of an upload or clear), 250 ms per item, 5 retries after the first attempt. An
 item that never comes ends the download with a `MissionError` naming the seq, after the
 client has sent MISSION_ACK MAV_MISSION_OPERATION_CANCELLED (the spec's cancellation;
-ArduPilot simply forgets an unfinished download). Items for a seq other than the one awaited (late
-duplicates of a re-request, strays) are dropped, and the timeout asks again.
+ArduPilot simply forgets an unfinished download).
+
+A download keeps up to `window` item requests outstanding (`DOWNLOAD_WINDOW` by default; 1 is
+the spec's one request at a time). ArduPilot answers every MISSION_REQUEST_INT on its own: it
+keeps no state for a download (MissionItemProtocol::handle_mission_request_int), so the
+requests of a window are answered in the order they came, and a reply its full send buffer
+could not take is dropped (comm_send_lock), to be asked for again after the item timeout like
+a lost one. Each item is taken once, in whatever order it comes, for a seq asked for and not
+yet received; duplicates, strays and items not asked for are dropped. A request is sent again
+when its item has not come within the item timeout, each seq with its own retries; the items
+are returned in seq order. The spec (mavlink.io/en/services/mission.html) describes the
+download one request at a time and neither asks for nor forbids more; a window above 1 departs
+from it in that an item out of order, if asked for, is kept rather than dropped and asked for
+again. PX4 keeps a download cursor and aborts on a request out of order: use a window of 1
+with it.
 
 A MISSION_ACK with an error from the autopilot ends the operation (the spec: errors are not
 recoverable), with two allowances for ArduPilot. During an upload, MAV_MISSION_INVALID_SEQUENCE
@@ -18,15 +31,20 @@ is its answer to a duplicate item, and it carries on (the spec lists this among 
 implementation differences). During a download, a refusal counts when the autopilot repeats
 it for the request sent again: a single one may be the late answer to a duplicate item of
 an upload that has just completed (ArduPilot answers MAV_MISSION_ERROR to an item once it
-is no longer receiving). For the same reason MAV_MISSION_ERROR after the last item of an
-upload (its MISSION_ACK lost, the item sent again) is settled by downloading the mission
-back and comparing it with what was sent (`same_mission`).
+is no longer receiving). A refusal among item requests answers the oldest one outstanding
+(ArduPilot answers in order), which is asked for again at once. For the same reason
+MAV_MISSION_ERROR after the last item of an upload (its MISSION_ACK lost, the item sent
+again) is settled by downloading the mission back and comparing it with what was sent
+(`same_mission`).
 
 The service has one reader task that owns `Link.recv()`, so a `MissionClient` never reads
 the link: the reader hands every message to `MissionClient.handle`, which keeps the
 mission-protocol messages from the target system and component that are addressed to us,
-while an operation runs. `standalone_client` runs such a reader for tools and tests that own
-the link; `download_mission` and `upload_mission` are one-call shortcuts over it.
+while an operation runs. During a download's items `handle` does the work itself (takes the
+item, sends the next request) and wakes the waiting download only at the end or for a timeout;
+the other steps are queued for the operation's task. `standalone_client` runs such a reader
+for tools and tests that own the link; `download_mission` and `upload_mission` are one-call
+shortcuts over it.
 
 The design behind it: docs/design.md section 4.13.
 """
@@ -89,6 +107,17 @@ class MissionTimeouts:
 SPEC_TIMEOUTS = MissionTimeouts()
 """The MAVLink mission protocol's timeouts and retries."""
 
+DOWNLOAD_WINDOW = 4
+"""Item requests a download keeps outstanding unless told otherwise. On a slow link their
+replies (49 bytes each) queue in the autopilot's transmit buffer, and ArduPilot drops a reply
+that does not fit: it asks 256 bytes for a MAVLink serial port
+(AP_SERIALMANAGER_MAVLINK_BUFSIZE_TX; ChibiOS boards give at least 512), so four leave room
+for its telemetry (MAVProxy keeps five outstanding). Four download 600 items from ArduSub's
+SITL over TCP in under a second, against about 2.7 s for MAVSDK's MissionRaw and 3.5 s one at
+a time; the SITL answers a whole window per round trip, so wider windows go faster still there
+(16: 0.2 s), and little faster on the stub, where this client's own work per item is the
+limit (benchmarks/mission_vs_mavsdk.py)."""
+
 _PROTOCOL_MESSAGES = frozenset(
     {
         "MISSION_COUNT",
@@ -110,8 +139,14 @@ _GLOBAL_FRAMES = frozenset(
     }
 )
 MAV_MISSION_DENIED = mavlink_dialect.MAV_MISSION_DENIED
+_ITEM_MESSAGES = frozenset({"MISSION_ITEM_INT", "MISSION_ITEM"})
 _LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 12, 20, 21})
 """Frames whose x, y are metres (MISSION_ITEM_INT encodes them as metres x 1e4)."""
+
+
+def _of_type(msg: MavMessage, mission_type: int) -> bool:
+    """Whether a mission message is about `mission_type` (MAVLink 1 messages: the mission)."""
+    return bool(getattr(msg, "mission_type", MAV_MISSION_TYPE_MISSION) == mission_type)
 
 
 def result_name(result: int) -> str:
@@ -198,6 +233,142 @@ class _Aborted:
         self.reason = reason
 
 
+@dataclass(slots=True)
+class _Outstanding:
+    """An item request without its item yet: how often it has been sent, and when it is
+    overdue (loop time)."""
+
+    sends: int
+    overdue_s: float
+
+
+class _ItemRequests:
+    """The items `seqs` of a mission of `count` items (all of them for a download): up to
+    `window` MISSION_REQUEST_INT outstanding, each item taken once in whatever order it comes,
+    a request sent again when its item is overdue.
+
+    `offer` takes the autopilot's messages as they are received (from `MissionClient.handle`,
+    on the reader's turn) and sends the next request at once; `run` sends the first requests
+    and then only wakes for an overdue request or the end.
+    """
+
+    def __init__(
+        self,
+        client: MissionClient,
+        count: int,
+        seqs: Sequence[int],
+        mission_type: int,
+        window: int,
+    ) -> None:
+        self._client = client
+        self._count = count
+        self._seqs = [seq for seq in seqs if 0 <= seq < count]
+        self._mission_type = mission_type
+        self._window = window
+        self._timeouts = client.timeouts
+        self._loop = asyncio.get_running_loop()
+        self._items: dict[int, MissionItem] = {}
+        self._next = 0  # index into `_seqs` of the next seq to ask for
+        self._outstanding: dict[int, _Outstanding] = {}
+        self._refused: set[int] = set()
+        self._ended: asyncio.Future[None] = self._loop.create_future()
+        if not self._seqs:
+            self._ended.set_result(None)
+
+    async def run(self) -> list[MissionItem]:
+        """The items asked for, in seq order; MissionError when one never comes or is
+        refused."""
+        self._ask_for_more()
+        while not self._ended.done():
+            first_overdue_s = min(request.overdue_s for request in self._outstanding.values())
+            await asyncio.wait([self._ended], timeout=max(first_overdue_s - self._loop.time(), 0))
+            if not self._ended.done():
+                self._ask_again_where_overdue()
+        self._ended.result()  # raises what ended the download early
+        return [self._items[seq] for seq in sorted(self._items)]
+
+    def offer(self, msg: MavMessage) -> None:
+        """A mission message from the autopilot, addressed to us."""
+        if self._ended.done() or not _of_type(msg, self._mission_type):
+            return
+        kind = msg.get_type()
+        if kind in _ITEM_MESSAGES:
+            self._take_item(msg)
+        elif kind == "MISSION_ACK" and msg.type != MAV_MISSION_ACCEPTED:
+            self._take_refusal(int(msg.type))
+
+    def fail(self, error: MissionError) -> None:
+        """End the download with `error` (e.g. the link closed)."""
+        if not self._ended.done():
+            self._ended.set_exception(error)
+
+    def _take_item(self, msg: MavMessage) -> None:
+        seq = int(msg.seq)
+        if self._outstanding.pop(seq, None) is None:
+            return  # a duplicate, a stray, or a seq not asked for yet
+        self._items[seq] = item_from_message(msg)
+        if len(self._items) == len(self._seqs):
+            self._ended.set_result(None)
+        else:
+            self._ask_for_more()
+
+    def _take_refusal(self, result: int) -> None:
+        if not self._outstanding:
+            return
+        seq = min(self._outstanding)  # ArduPilot answers requests in the order they came
+        if seq in self._refused:
+            error = MissionBusyError if result == MAV_MISSION_DENIED else MissionError
+            self.fail(error(f"mission download refused at seq {seq}: {result_name(result)}"))
+            return
+        self._refused.add(seq)
+        self._ask_again(seq)
+
+    def _ask_for_more(self) -> None:
+        """Request the next seqs until `window` are outstanding."""
+        while (
+            len(self._outstanding) < self._window
+            and self._next < len(self._seqs)
+            and not self._ended.done()
+        ):
+            seq = self._seqs[self._next]
+            self._next += 1
+            self._outstanding[seq] = _Outstanding(0, 0.0)
+            self._ask_again(seq)
+
+    def _ask_again_where_overdue(self) -> None:
+        now_s = self._loop.time()
+        for seq, request in list(self._outstanding.items()):
+            if request.overdue_s <= now_s and not self._ended.done():
+                log.debug("no answer to seq %d, asking again (retry %d)", seq, request.sends)
+                self._ask_again(seq)
+
+    def _ask_again(self, seq: int) -> None:
+        """Send the request for `seq` (again), or give up when its retries are spent."""
+        request = self._outstanding[seq]
+        if request.sends > self._timeouts.retries:
+            self._client._send_quietly(
+                self._client._ack(MAV_MISSION_OPERATION_CANCELLED, self._mission_type)
+            )
+            self.fail(
+                MissionError(
+                    f"mission download: timed out waiting for MISSION_ITEM_INT seq {seq} of "
+                    f"{self._count} after {self._timeouts.retries} retries"
+                )
+            )
+            return
+        client = self._client
+        message = mavlink_dialect.MAVLink_mission_request_int_message(
+            client.target_system, client.target_component, seq, self._mission_type
+        )
+        try:
+            client.link.send(message)
+        except LinkClosedError as exc:
+            self.fail(MissionError(f"mission download: link closed ({exc})"))
+            return
+        request.sends += 1
+        request.overdue_s = self._loop.time() + self._timeouts.item_timeout_s
+
+
 class MissionClient:
     """Mission transfers with one autopilot, fed by the service's single reader.
 
@@ -218,6 +389,8 @@ class MissionClient:
         self.target_component = target_component
         self.timeouts = timeouts
         self._inbox: asyncio.Queue[MavMessage | _Aborted] | None = None
+        self._item_requests: _ItemRequests | None = None
+        self._aborted: str | None = None
         self._lock = asyncio.Lock()
 
     # -- feeding -----------------------------------------------------------------------
@@ -228,7 +401,10 @@ class MissionClient:
             return False
         if not self._between_us(msg):
             return False
-        self._inbox.put_nowait(msg)
+        if self._item_requests is not None:
+            self._item_requests.offer(msg)
+        else:
+            self._inbox.put_nowait(msg)
         return True
 
     def _between_us(self, msg: MavMessage) -> bool:
@@ -243,14 +419,38 @@ class MissionClient:
     def abort(self, reason: str) -> None:
         """Make the running operation (if any) fail with `reason`, e.g. the link closed."""
         if self._inbox is not None:
+            self._aborted = reason
             self._inbox.put_nowait(_Aborted(reason))
+        if self._item_requests is not None:
+            self._item_requests.fail(MissionError(reason))
 
     # -- operations --------------------------------------------------------------------
 
-    async def download(self, mission_type: int = MAV_MISSION_TYPE_MISSION) -> list[MissionItem]:
-        """Every item of the vehicle's mission, seq 0 (home) first."""
+    async def download(
+        self, mission_type: int = MAV_MISSION_TYPE_MISSION, *, window: int = DOWNLOAD_WINDOW
+    ) -> list[MissionItem]:
+        """Every item of the vehicle's mission, seq 0 (home) first, with up to `window` item
+        requests outstanding at a time (1: the spec's one at a time)."""
+        if window < 1:
+            raise ValueError(f"a download window is at least 1 request, got {window}")
         async with self._operation():
-            return await self._download(mission_type)
+            _, items = await self._download(mission_type, window)
+            return items
+
+    async def download_some(
+        self,
+        seqs: Sequence[int],
+        mission_type: int = MAV_MISSION_TYPE_MISSION,
+        *,
+        window: int = DOWNLOAD_WINDOW,
+    ) -> tuple[int, list[MissionItem]]:
+        """The vehicle's item count (home included) and its items `seqs` that are below it,
+        in seq order: what a poll needs to tell, at a cost that does not grow with the
+        mission, whether a mission it holds is still the one on the vehicle."""
+        if window < 1:
+            raise ValueError(f"a download window is at least 1 request, got {window}")
+        async with self._operation():
+            return await self._download(mission_type, window, seqs)
 
     async def upload(
         self, items: Sequence[MissionItem], mission_type: int = MAV_MISSION_TYPE_MISSION
@@ -289,18 +489,25 @@ class MissionClient:
 
     # -- the steps ---------------------------------------------------------------------
 
-    async def _download(self, mission_type: int) -> list[MissionItem]:
+    async def _download(
+        self, mission_type: int, window: int = DOWNLOAD_WINDOW, seqs: Sequence[int] | None = None
+    ) -> tuple[int, list[MissionItem]]:
+        """The item count and the items `seqs` (every one without), in seq order."""
         count = await self._request_count(mission_type)
-        items: list[MissionItem] = []
+        if self._aborted is not None:
+            raise MissionError(self._aborted)
+        wanted = range(count) if seqs is None else seqs
+        self._item_requests = _ItemRequests(self, count, wanted, mission_type, window)
         try:
-            for seq in range(count):
-                items.append(await self._request_item(seq, count, mission_type))
+            items = await self._item_requests.run()
         except asyncio.CancelledError:
             self._send_quietly(self._ack(MAV_MISSION_OPERATION_CANCELLED, mission_type))
             raise
+        finally:
+            self._item_requests = None
         self._send("mission download", self._ack(MAV_MISSION_ACCEPTED, mission_type))
-        log.debug("downloaded %d mission items", count)
-        return items
+        log.debug("downloaded %d of %d mission items", len(items), count)
+        return count, items
 
     async def _request_count(self, mission_type: int) -> int:
         request = mavlink_dialect.MAVLink_mission_request_list_message(
@@ -308,7 +515,7 @@ class MissionClient:
         )
 
         def accept(msg: MavMessage) -> bool:
-            return self._matches(msg, mission_type) and (
+            return _of_type(msg, mission_type) and (
                 msg.get_type() == "MISSION_COUNT" or self._is_refusal(msg)
             )
 
@@ -321,27 +528,6 @@ class MissionClient:
                 f"after {self.timeouts.retries} retries"
             )
         return int(reply.count)
-
-    async def _request_item(self, seq: int, count: int, mission_type: int) -> MissionItem:
-        request = mavlink_dialect.MAVLink_mission_request_int_message(
-            self.target_system, self.target_component, seq, mission_type
-        )
-
-        def accept(msg: MavMessage) -> bool:
-            if not self._matches(msg, mission_type):
-                return False
-            if msg.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-                return bool(msg.seq == seq)  # others: late duplicates of a re-request
-            return self._is_refusal(msg)
-
-        reply = await self._ask(request, accept, self.timeouts.item_timeout_s, f"seq {seq}")
-        if reply is None:
-            self._send_quietly(self._ack(MAV_MISSION_OPERATION_CANCELLED, mission_type))
-            raise MissionError(
-                f"mission download: timed out waiting for MISSION_ITEM_INT seq {seq} of "
-                f"{count} after {self.timeouts.retries} retries"
-            )
-        return item_from_message(reply)
 
     async def _ask(
         self,
@@ -381,7 +567,7 @@ class MissionClient:
         failures = 0
 
         def accept(msg: MavMessage) -> bool:
-            return self._matches(msg, mission_type) and msg.get_type() in (
+            return _of_type(msg, mission_type) and msg.get_type() in (
                 "MISSION_REQUEST_INT",
                 "MISSION_REQUEST",
                 "MISSION_ACK",
@@ -428,7 +614,7 @@ class MissionClient:
         or one sent again because its MISSION_ACK was lost), and to a bad last item: the
         mission downloaded back tells which."""
         log.info("mission upload: MAV_MISSION_ERROR after the last item, downloading to check")
-        on_vehicle = await self._download(mission_type)
+        _, on_vehicle = await self._download(mission_type)
         if not same_mission(on_vehicle, items):
             raise MissionError(
                 "mission upload refused: MAV_MISSION_ERROR (1) for the last item, and the "
@@ -441,6 +627,7 @@ class MissionClient:
     async def _operation(self) -> AsyncIterator[None]:
         async with self._lock:
             self._inbox = asyncio.Queue()
+            self._aborted = None
             try:
                 yield
             finally:
@@ -463,12 +650,8 @@ class MissionClient:
         except TimeoutError:
             return None
 
-    @staticmethod
-    def _matches(msg: MavMessage, mission_type: int) -> bool:
-        return bool(getattr(msg, "mission_type", MAV_MISSION_TYPE_MISSION) == mission_type)
-
     def _is_ack(self, mission_type: int) -> Callable[[MavMessage], bool]:
-        return lambda msg: msg.get_type() == "MISSION_ACK" and self._matches(msg, mission_type)
+        return lambda msg: msg.get_type() == "MISSION_ACK" and _of_type(msg, mission_type)
 
     @staticmethod
     def _is_refusal(msg: MavMessage) -> bool:
@@ -526,12 +709,14 @@ async def download_mission(
     *,
     timeouts: MissionTimeouts = SPEC_TIMEOUTS,
     mission_type: int = MAV_MISSION_TYPE_MISSION,
+    window: int = DOWNLOAD_WINDOW,
 ) -> list[MissionItem]:
-    """Download a mission over a link this call may read (tools, tests)."""
+    """Download a mission over a link this call may read (tools, tests), with up to `window`
+    item requests outstanding (`MissionClient.download`)."""
     async with standalone_client(
         link, target_system, target_component, timeouts=timeouts
     ) as client:
-        return await client.download(mission_type)
+        return await client.download(mission_type, window=window)
 
 
 async def upload_mission(

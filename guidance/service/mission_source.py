@@ -1,7 +1,14 @@
 """Where the service's mission comes from: the autopilot's, downloaded when the autopilot is
-found, when it says its mission changed, on request (SIGHUP) and on a slow poll; checked
-against the EKF origin and accepted, or rejected with the reason (the previous mission
-stays in force).
+found, when it says its mission changed, on request (SIGHUP) and when a slow poll finds it
+changed; checked against the EKF origin and accepted, or rejected with the reason (the
+previous mission stays in force).
+
+A poll does not download the whole mission: it asks for the item count and `CHECKED_ITEMS`
+items, the next ones of a cursor that goes round the mission, and compares them with the
+mission last downloaded (home, seq 0, aside: ArduPilot moves it when it arms). A different
+count or item starts a full download. So a poll costs the same for 4 waypoints as for 600,
+and an edit that keeps the item count is found within `ceil(items / CHECKED_ITEMS)` polls
+(a change of count at the next one, and ArduPilot's own signs of a change at once).
 
 A mission that arrives before the EKF origin waits for it. A download that fails is retried
 after `RETRY_S`; one refused while a ground station uploads is normal traffic, not a
@@ -11,7 +18,6 @@ warning (docs/design.md section 4.13).
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import math
 import time
@@ -37,6 +43,9 @@ RETRY_S = 2.0
 """A failed download is tried again this long after."""
 POLL_DUTY_FACTOR = 20.0
 """Mission polls are spaced at least this many download durations apart."""
+CHECKED_ITEMS = 8
+"""Items a poll compares with the mission held (all of them for a mission of up to 8 waypoints,
+which a poll checks in full)."""
 
 
 def flies_alike(a: Mission, b: Mission) -> bool:
@@ -79,6 +88,8 @@ class MissionSource:
         self._trigger = asyncio.Event()
         self._watcher: MissionWatcher | None = None
         self._pending: list[MissionItem] | None = None
+        self._downloaded: list[MissionItem] | None = None  # the last full download
+        self._check_cursor = 0
         self.origin: GeoPoint | None = None
         self.mission: Mission | None = None
 
@@ -114,22 +125,33 @@ class MissionSource:
                 self.accept(self._pending)
 
     async def run(self) -> None:
-        """Download when triggered, and every `poll_interval_s` (but at most 5 % of the
-        time: never sooner than 20 downloads' durations after the last one)."""
+        """Download when triggered; poll every `poll_interval_s` (but at most 5 % of the
+        time: never sooner than 20 durations of the last poll after it), and download when
+        the poll finds the mission changed."""
         configured_s = self._config.poll_interval_s
         poll_s = configured_s or None
         while True:
-            with contextlib.suppress(TimeoutError):
+            triggered = True
+            try:
                 await asyncio.wait_for(self._trigger.wait(), poll_s)
+            except TimeoutError:
+                triggered = False
             self._trigger.clear()
             client = self._client()
             if client is None:
                 continue
-            self._counters.mission_downloads += 1
             started_s = time.monotonic()
+            if not triggered and self._downloaded is not None:
+                unchanged = await self._still_on_vehicle(client, self._downloaded)
+                if configured_s:
+                    poll_s = max(configured_s, POLL_DUTY_FACTOR * (time.monotonic() - started_s))
+                if unchanged:
+                    continue
+                log.info("mission change noticed (poll)")
+            self._counters.mission_downloads += 1
             try:
                 items = await client.download()
-                if configured_s:
+                if configured_s and self._downloaded is None:  # no poll timed yet
                     poll_s = max(configured_s, POLL_DUTY_FACTOR * (time.monotonic() - started_s))
             except MissionError as exc:
                 if self._watcher is not None:
@@ -141,7 +163,26 @@ class MissionSource:
                 continue
             if self._watcher is not None:
                 self._watcher.note_downloaded(len(items))
+            self._downloaded = items
             self.accept(items)
+
+    async def _still_on_vehicle(self, client: MissionClient, held: list[MissionItem]) -> bool:
+        """Whether the vehicle's item count and the next `CHECKED_ITEMS` items of the cursor
+        are those of `held` (a failed check says yes: the next poll tries again)."""
+        others = len(held) - 1  # home aside
+        if others <= 0:
+            seqs: list[int] = []
+        else:
+            start = self._check_cursor % others
+            seqs = [1 + (start + i) % others for i in range(min(CHECKED_ITEMS, others))]
+            self._check_cursor = start + len(seqs)
+        self._counters.mission_checks += 1
+        try:
+            count, items = await client.download_some(seqs)
+        except MissionError as exc:
+            log.debug("mission check failed: %s", exc)
+            return True
+        return count == len(held) and all(item == held[item.seq] for item in items)
 
     def accept(self, items: list[MissionItem]) -> None:
         """Check `items` against the EKF origin; a new mission goes to `on_mission`."""

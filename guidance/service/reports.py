@@ -35,6 +35,7 @@ class Counters:
     # Messages from ground stations and the vehicle's other components: normal traffic.
     peer_messages: int = 0
     mission_downloads: int = 0
+    mission_checks: int = 0  # polls that compared a few items with the mission held
     missions_rejected: int = 0
     reconnects: int = 0
     reboots: int = 0
