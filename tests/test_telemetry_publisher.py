@@ -215,6 +215,22 @@ async def test_every_setpoint_arrives_once_in_order_in_batches_sent_on_time_and_
     assert [b.message["seq"] for b in batches if b.message] == [0, 1, 2]
 
 
+async def test_the_batch_goes_out_with_each_state_sample_ahead_of_it(
+    port_and_subscription: tuple[int, TelemetrySubscription],
+) -> None:
+    port, subscription = port_and_subscription
+    with Telemetry.open(config(port, state_rate_hz=10.0), LOG) as telemetry:
+        await until_subscribed(telemetry)
+        for step in range(3):
+            telemetry.setpoint({**SETPOINT, "t_s": float(step)})
+            telemetry.state({**STATE, "t_s": float(step)}, now_s=step * 0.02)  # one due
+        assert telemetry.stats.published == {"setpoint": 1, "state": 1}
+        first = await next_matching(subscription, lambda s: s.kind in ("setpoint", "state"))
+        second = await next_matching(subscription, lambda s: s.kind in ("setpoint", "state"))
+    assert (first.kind, second.kind) == ("setpoint", "state")
+    assert [s["t_s"] for s in telemetry_schema.setpoints_in(first.message)] == [0.0]
+
+
 def test_a_payload_json_cannot_carry_is_dropped_counted_and_logged_once(
     caplog: pytest.LogCaptureFixture,
 ) -> None:

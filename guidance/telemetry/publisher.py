@@ -18,11 +18,12 @@ never blocks: puts use `CongestionControl.DROP`, so a slow or stalled subscriber
 instead of stalling the control loop.
 
 Setpoints are batched: each one is stamped and kept, and the batch goes out as one `setpoint`
-message at `state_rate_hz`, at once when the reason changes (a fault, the end of a mission),
-and when the service stops. The messages are not validated here, on the control loop's path:
-the test suite validates what the service publishes (tests/test_telemetry_service.py), and
-subscribers validate what they receive. A payload that JSON cannot carry (NaN, infinity) is
-dropped and logged once per kind (the counts are in `stats`).
+message with each state sample (so zenoh carries both in one write, at `state_rate_hz`), at
+once when the reason changes (a fault, the end of a mission), and when the service stops.
+The messages are not validated here, on the control loop's path: the test suite validates
+what the service publishes (tests/test_telemetry_service.py), and subscribers validate what
+they receive. A payload that JSON cannot carry (NaN, infinity) is dropped and logged once per
+kind (the counts are in `stats`).
 """
 
 from __future__ import annotations
@@ -105,6 +106,9 @@ class SampleThrottle:
 
 MAX_BATCH = 100
 """Setpoints in one `setpoint` message at most (2 s at 50 Hz, should the flushes stop)."""
+BATCH_AGE_PERIODS = 1.5
+"""A batch older than this many state periods goes out on its own; normally it goes with the
+state sample, once a period."""
 
 
 @dataclass
@@ -130,7 +134,7 @@ class Telemetry:
         self.stats = TelemetryStats()
         self._session = session
         self._state_throttle = SampleThrottle(config.state_rate_hz)
-        self._batch_period_s = 1.0 / config.state_rate_hz
+        self._batch_age_s = BATCH_AGE_PERIODS / config.state_rate_hz
         self._batch: list[dict[str, object]] = []
         self._batch_started_s = 0.0
         self._nulls = {
@@ -216,6 +220,7 @@ class Telemetry:
         """As `state`, but the payload is built only when a sample is due: the control loop
         calls this on every pose and most calls publish nothing."""
         if self._session is not None and self._state_throttle.due(now_s):
+            self.flush_setpoints()  # with the state: zenoh sends the two in one write
             self._publish("state", build())
 
     def last_state(self, payload: dict[str, object]) -> None:
@@ -226,7 +231,8 @@ class Telemetry:
 
     def setpoint(self, payload: dict[str, object]) -> None:
         """Add a command sent to the autopilot to the batch (every one), stamped now; the
-        batch goes out when it is `state_rate_hz` old, or at once when `reason` changes."""
+        batch goes out with the next state sample, at once when `reason` changes, and when
+        it is `BATCH_AGE_PERIODS` state periods old (no state sample came meanwhile)."""
         if self._session is None:
             return
         now_s = time.monotonic()
@@ -235,19 +241,15 @@ class Telemetry:
             self._batch_started_s = now_s
         changed = bool(batch) and batch[-1].get("reason") != payload.get("reason")
         batch.append({"stamp_unix_s": time.time(), **self._sample_nulls, **payload})
-        if (
-            changed
-            or len(batch) >= MAX_BATCH
-            or now_s - self._batch_started_s >= (self._batch_period_s)
-        ):
+        if changed or len(batch) >= MAX_BATCH or now_s - self._batch_started_s >= self._batch_age_s:
             self.flush_setpoints()
 
     def flush_setpoints(self, now_s: float | None = None) -> None:
         """Publish the batch of setpoints: now, or with `now_s` (time.monotonic()) only if
-        it is a batch period old (the service calls this on its idle tick, so a batch never
-        waits for the next setpoint)."""
+        it is `BATCH_AGE_PERIODS` old (the service calls this on its idle tick, so a batch
+        never waits for the next setpoint)."""
         if not self._batch or (
-            now_s is not None and now_s - self._batch_started_s < self._batch_period_s
+            now_s is not None and now_s - self._batch_started_s < self._batch_age_s
         ):
             return
         batch, self._batch = self._batch, []
