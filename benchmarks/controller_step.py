@@ -1,5 +1,6 @@
 """Cost of one control step: both controllers, the shunting layer alone, and the reference
-path (sample + cross-track) on the paper's 4-point poly-line and on a 10 000-waypoint survey.
+path (sample + cross-track) on the paper's 4-point poly-line and on surveys of 1000 and 10 000
+waypoints.
 
 Prints microseconds per step, the median (and the best) of repeated batches. The poses fed
 to the controllers are a recorded closed-loop run, so the path cursors move as in service.
@@ -117,6 +118,7 @@ def layer_batch() -> Callable[[], None]:
 def main() -> None:
     missions = {
         "paper poly-line (4 waypoints)": POLYLINE,
+        "survey (1000 waypoints)": survey(1000),
         "survey (10 000 waypoints)": survey(10_000),
     }
     cases: dict[str, Callable[[], Callable[[], None]]] = {

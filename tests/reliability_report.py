@@ -242,10 +242,13 @@ Open, from the soak:
   and arm) holds the vehicle at its last waypoint, and the same mission uploaded again is
   taken for the 2 s poll's re-download and ignored. A pilot must upload a different mission;
   the soak flies the survey back the other way.
-- zenoh's shared-memory transport (the step above) costs 16 MiB of /dev/shm and about 10 MB
-  of RSS in the service for messages that loopback TCP carries as well; the project's
-  sessions could turn it off (`transport/shared_memory/enabled = false` in
-  `guidance.telemetry.session`). Not done here.
+
+Changed since these soak runs (not yet soaked again): the project's zenoh sessions run with
+shared memory off (`transport/shared_memory/enabled = false` in `guidance.telemetry.session`;
+the segment was the step above, 16 MiB of /dev/shm and about 16 MB of the service's RSS);
+setpoints reach telemetry in batches, one message with each state sample (so the recording
+has about a tenth of the lines); a mission poll compares the item count and 8 items with
+the mission held instead of downloading all 200 items.
 """
 
 
