@@ -16,9 +16,10 @@ For each peer the CPU its process used is printed too, per round trip.
 
 The service flies a long survey (it tracks throughout); its ATTITUDE goes half a slot
 before each LOCAL_POSITION_NED, and more services get them back to back, as the SITL
-stub and ArduSub send them: with telemetry off and on, and on missions of 4, 1000 and
-10 000 waypoints (how the cost of a pose grows with the mission). The windows are repeated:
-the CPU per pose is given as the median and the highest of them.
+stub and ArduSub send them: with telemetry off and on, and, in a second run beside the
+floors, on missions of 4, 1000 and 10 000 waypoints (how the cost of a pose grows with the
+mission). The windows are repeated: the CPU per pose is given as the median and the highest
+of them.
 
     .venv/bin/python benchmarks/pose_latency.py [--quick]
 """
@@ -73,10 +74,14 @@ SERVICES = (
     ServiceCase("service, telemetry on + 1 subscriber", True),
     ServiceCase("service, telemetry off, ATTITUDE back to back", False, True),
     ServiceCase("service, telemetry on + 1 subscriber, ATTITUDE back to back", True, True),
-    ServiceCase("  the same, 4 waypoints", True, True, 4),
+)
+MISSION_SIZES = (
+    ServiceCase("service, telemetry on + 1 subscriber, 4 waypoints", True, True, 4),
     ServiceCase("  the same, 1000 waypoints", True, True, 1000),
     ServiceCase("  the same, 10 000 waypoints", True, True, 10_000),
 )
+"""Measured in a run of their own, beside the floors (one prober process keeps up with about
+eight peers at 50 Hz; more would time its own queueing)."""
 WARM_SERVICES = SERVICES[:2]
 
 
@@ -156,12 +161,14 @@ class Rung:
         self.unanswered += self.trips.unanswered
 
 
-async def at_cadence(duration_s: float, warmup_s: float, windows: int) -> list[Rung]:
-    """Every peer probed at RATE_HZ at once, each at its own phase of one grid, over
-    `windows` windows of `duration_s`."""
+async def at_cadence(
+    services: tuple[ServiceCase, ...], duration_s: float, warmup_s: float, windows: int
+) -> list[Rung]:
+    """The floors and `services` probed at RATE_HZ at once, each at its own phase of one
+    grid, over `windows` windows of `duration_s`."""
     loop = asyncio.get_running_loop()
     period_s = 1.0 / RATE_HZ
-    slot_s = period_s / (len(FLOORS) + len(SERVICES))
+    slot_s = period_s / (len(FLOORS) + len(services))
     grid_origin_s = loop.time()
     rungs: list[Rung] = []
     async with contextlib.AsyncExitStack() as stack:
@@ -174,7 +181,7 @@ async def at_cadence(duration_s: float, warmup_s: float, windows: int) -> list[R
             stack.callback(metronome.stop)
             rungs.append(Rung(label, pinger.trips, pid))
         flights = []
-        for index, case in enumerate(SERVICES, start=len(FLOORS)):
+        for index, case in enumerate(services, start=len(FLOORS)):
             flown = await stack.enter_async_context(
                 flown_service(
                     pose_rate_hz=RATE_HZ, telemetry=case.telemetry,
@@ -262,12 +269,13 @@ def report(rungs: list[Rung], title: str, window_s: float) -> None:
 async def main() -> None:
     args = options(__doc__ or "")
     cadence_s, windows, warmup_s, warm_s = (1.0, 1, 0.5, 0.3) if args.quick else (6.0, 5, 3.0, 2.0)
-    cadence = await at_cadence(cadence_s, warmup_s, windows)
     title = (
         f"pose-to-setpoint latency at {RATE_HZ:.0f} Hz, every peer in the same {windows} windows"
         f" of {cadence_s:.0f} s"
     )
-    report(cadence, title, cadence_s)
+    report(await at_cadence(SERVICES, cadence_s, warmup_s, windows), title, cadence_s)
+    title = f"the same, the service on missions of 4, 1000 and 10 000 waypoints, {windows} windows"
+    report(await at_cadence(MISSION_SIZES, cadence_s, warmup_s, windows), title, cadence_s)
     title = f"back to back (warm), {warm_s:.1f} s each, the peer and the prober on one CPU"
     report(await back_to_back(warm_s), title, warm_s)
     print("  (ratios: median/p99 of the row over the same figure of the floor)")

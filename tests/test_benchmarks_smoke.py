@@ -55,15 +55,19 @@ def test_controller_cost_times_both_controllers_and_the_layer() -> None:
 def test_pose_latency_answers_every_peer_at_cadence_and_back_to_back() -> None:
     output = run_quick("pose_latency.py")
     cadence, warm = output.split("back to back (warm)")
+    cadence, sizes = cadence.split("the same, the service on missions")
+    sizes = sizes.split("\n", 1)[1]  # the rows, without the rest of the title
     for label in ("bare UDP echo", "pymavlink parse 1 + pack 1", "through guidance.link"):
         assert figures(cadence, label)[0] >= 25  # 50 Hz for 1 s, most of them answered
         assert figures(warm, label)[0] >= 25  # back to back: many more in 0.3 s
-    services = figures(cadence, "service, telemetry") + figures(cadence, "  the same, ")
-    assert len(services) == 7 and min(services) >= 25  # 4, 1000, 10 000 waypoints among them
+    services = figures(cadence, "service, telemetry")
+    assert len(services) == 4 and min(services) >= 25
+    sized = figures(sizes, "waypoints")  # 4, 1000 and 10 000, beside the floors
+    assert len(sized) == 3 and min(sized) >= 25 and len(figures(sizes, "echo")) == 1
     assert len(figures(warm, "service, telemetry")) == 2
     assert "x machine" in output and "x library" in output
-    per_pose = re.findall(rf" ({NUMBER})/({NUMBER}) *us", cadence)
-    assert len(per_pose) == 11 and all(float(a) <= float(b) for a, b in per_pose)  # median, max
+    per_pose = re.findall(rf" ({NUMBER})/({NUMBER}) *us", cadence + sizes)
+    assert len(per_pose) == 15 and all(float(a) <= float(b) for a, b in per_pose)  # median, max
 
 
 def test_loop_timing_covers_both_rates_idle_and_loaded() -> None:
