@@ -145,11 +145,6 @@ class Telemetry:
             kind: message_key(config.prefix, config.vehicle, kind)
             for kind in telemetry_schema.KINDS
         }
-        self._sample_nulls = {
-            spec.name: None
-            for spec in telemetry_schema.SETPOINT_SAMPLE
-            if spec.nullable and not spec.optional
-        }
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._token: zenoh.LivelinessToken | None = None
         self._queryable: zenoh.Queryable[None] | None = None
