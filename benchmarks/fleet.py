@@ -67,6 +67,7 @@ from benchlib import (
     ROOT,
     Child,
     CpuMeter,
+    JsonLinesTail,
     Spread,
     cpu_seconds,
     free_port,
@@ -110,20 +111,11 @@ class RecordingTail:
         self.heard: dict[tuple[str, str], dict[int, tuple[float, float]]] = {}
         self.events: list[tuple[float, str, str]] = []  # stamp_unix_s, vehicle, what happened
         self.lines = 0
-        self._offset = 0
-        self._partial = b""
+        self._tail = JsonLinesTail(path)
 
     def poll(self) -> None:
-        if not self.path.exists():
-            return
-        with self.path.open("rb") as recording:
-            recording.seek(self._offset)
-            data = recording.read()
-        self._offset += len(data)
-        *lines, self._partial = (self._partial + data).split(b"\n")
-        for line in lines:
+        for record in self._tail.read():
             self.lines += 1
-            record = json.loads(line)
             message = record.get("message")
             if not isinstance(message, dict) or "format" in record:
                 continue  # the header, liveliness, a payload that was not a JSON object

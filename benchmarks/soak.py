@@ -49,7 +49,15 @@ from pathlib import Path
 from typing import Any
 
 from bench_autopilot import ORIGIN, survey_waypoints
-from benchlib import ROOT, Child, cpu_seconds, free_port, machine_line, memory_mb
+from benchlib import (
+    ROOT,
+    Child,
+    JsonLinesTail,
+    cpu_seconds,
+    free_port,
+    machine_line,
+    memory_mb,
+)
 from matplotlib.figure import Figure
 
 from guidance.config.locations import DEFAULT_CONFIG
@@ -101,19 +109,13 @@ class SetpointTail:
     window_gap_wall_s: float = 0.0
     window_flying_gap_sim_s: float = 0.0
     last_moving: bool = False
-    _offset: int = 0
-    _partial: bytes = b""
+    _tail: JsonLinesTail = field(init=False)
+
+    def __post_init__(self) -> None:
+        self._tail = JsonLinesTail(self.path)
 
     def poll(self) -> None:
-        if not self.path.exists():
-            return
-        with self.path.open("rb") as log:
-            log.seek(self._offset)
-            data = log.read()
-        self._offset += len(data)
-        *lines, self._partial = (self._partial + data).split(b"\n")
-        for line in lines:
-            record = json.loads(line)
+        for record in self._tail.read():
             if record["source_component"] != SERVICE_COMPONENT:
                 continue
             self.count += 1

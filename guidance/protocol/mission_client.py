@@ -431,11 +431,8 @@ class MissionClient:
     ) -> list[MissionItem]:
         """Every item of the vehicle's mission, seq 0 (home) first, with up to `window` item
         requests outstanding at a time (1: the spec's one at a time)."""
-        if window < 1:
-            raise ValueError(f"a download window is at least 1 request, got {window}")
-        async with self._operation():
-            _, items = await self._download(mission_type, window)
-            return items
+        _, items = await self._fetch(None, mission_type, window)
+        return items
 
     async def download_some(
         self,
@@ -447,6 +444,11 @@ class MissionClient:
         """The vehicle's item count (home included) and its items `seqs` that are below it,
         in seq order: what a poll needs to tell, at a cost that does not grow with the
         mission, whether a mission it holds is still the one on the vehicle."""
+        return await self._fetch(seqs, mission_type, window)
+
+    async def _fetch(
+        self, seqs: Sequence[int] | None, mission_type: int, window: int
+    ) -> tuple[int, list[MissionItem]]:
         if window < 1:
             raise ValueError(f"a download window is at least 1 request, got {window}")
         async with self._operation():
