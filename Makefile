@@ -5,12 +5,15 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-ardusub bench reproduce reliability clean
+.PHONY: demo test test-ardusub test-web bench reproduce reliability clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[tools,test]'
+	# MAVProxy, for the tests that put it between the autopilot and the service, without its
+	# GUI dependencies (OpenCV, VTK: 800 MB): headless it needs pymavlink and pyserial only.
+	$(BIN)/python -m pip install --quiet --no-deps 'mavproxy==1.8.75' 'pyserial>=3.5,<4'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -36,6 +39,16 @@ test-ardusub: $(STAMP)
 	       "ARDUSUB_DEFAULTS=path/to/Tools/autotest/default_params/sub.parm"; exit 2; fi
 	rm -f out/ardusub/figures.jsonl
 	ARDUSUB_SITL="$(abspath $(ARDUSUB_SITL))" $(BIN)/pytest tests/ardusub -s --durations=25
+
+# The browser tier: headless Chromium on the live page of `guidance web` while a stub
+# mission flies; it saves docs/web.png.
+CHROMIUM ?= /usr/bin/chromium
+CHROMEDRIVER ?= /usr/bin/chromedriver
+test-web: $(STAMP)
+	@if [ ! -x "$(CHROMIUM)" ] || [ ! -x "$(CHROMEDRIVER)" ]; then \
+	  echo "make test-web needs Chromium and its driver ($(CHROMIUM), $(CHROMEDRIVER)):" \
+	       "apt-get install -y chromium chromium-driver"; exit 2; fi
+	$(BIN)/pytest tests/web --durations=5
 
 reliability: $(STAMP)
 	$(BIN)/pytest tests/test_reliability_*.py -s

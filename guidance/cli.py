@@ -10,7 +10,17 @@ import sys
 from collections.abc import Sequence
 
 # Subcommand modules, in the order `guidance --help` lists them.
-COMMAND_MODULES: tuple[str, ...] = ("run", "demo", "reproduce", "watch", "record", "plot", "router")
+COMMAND_MODULES: tuple[str, ...] = (
+    "run",
+    "demo",
+    "reproduce",
+    "watch",
+    "web",
+    "record",
+    "plot",
+    "router",
+    "mission",
+)
 TOOLS_EXTRA = frozenset({"mavsdk", "numpy", "matplotlib"})
 """The packages of the `tools` extra: a daemon-only install has none of them."""
 DAEMON_ONLY_SCRIPT = (

@@ -74,6 +74,27 @@ OFFSET_FRAMES = frozenset({m.MAV_FRAME_LOCAL_OFFSET_NED} | BODY_FRAMES)
 YAW_RATE_CAP_DEG_S = 60
 """ArduSub caps positive commanded yaw rates at 60 deg/s (docs/vehicle.md)."""
 
+DATA_STREAMS: dict[int, tuple[int, ...]] = {
+    m.MAV_DATA_STREAM_EXTENDED_STATUS: (
+        m.MAVLINK_MSG_ID_SYS_STATUS,
+        m.MAVLINK_MSG_ID_GPS_RAW_INT,
+        m.MAVLINK_MSG_ID_MISSION_CURRENT,
+    ),
+    m.MAV_DATA_STREAM_POSITION: (
+        m.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    ),
+    m.MAV_DATA_STREAM_EXTRA1: (m.MAVLINK_MSG_ID_ATTITUDE,),
+    m.MAV_DATA_STREAM_EXTRA3: (m.MAVLINK_MSG_ID_EKF_STATUS_REPORT,),
+}
+"""REQUEST_DATA_STREAM's groups, as far as the stub sends their messages. Measured on an
+ArduSub 4.7 SITL, one stream requested at a time: POSITION is LOCAL_POSITION_NED and
+GLOBAL_POSITION_INT; EXTRA1 ATTITUDE (with AHRS2, SIMSTATE); EXTENDED_STATUS SYS_STATUS,
+GPS_RAW_INT, MISSION_CURRENT (with MEMINFO, POWER_STATUS, NAV_CONTROLLER_OUTPUT); EXTRA3
+EKF_STATUS_REPORT (with AHRS, SYSTEM_TIME, VIBRATION and more); RAW_SENSORS, RC_CHANNELS
+and EXTRA2 hold none of the stub's messages. A request sets the interval of every message of
+its group on that link to 1 / rate, overriding a SET_MESSAGE_INTERVAL; rate 0 or
+start_stop 0 stops them; stream 0 (ALL) sets every group."""
 GPS_ENABLE_PARAM = "SIM_GPS1_ENABLE"
 """The SITL's parameter that switches its simulated GPS on (1) and off (0)."""
 EKF_GOOD_FLAGS = 0x33F
@@ -87,6 +108,11 @@ EKF_KEEPS_POSITION_S = 7.0
 SITL: 7.1 s)."""
 POSITION_STREAM_LASTS_S = 15.0
 """With the GPS off, LOCAL_POSITION_NED goes on (dead reckoning) this long (SITL: 15.1 s)."""
+
+SENSORS = (0x1331FD2F, 0x12219D2F, 0x13319D2F)
+"""SYS_STATUS's sensors present, enabled and healthy, as an ArduSub 4.7 SITL reports them
+(with a battery at 12.6 V, 100 %): the geofence present, not enabled, healthy. Ground
+stations read these bits (MAVProxy says "fence breach" for an unhealthy geofence)."""
 
 CAPABILITIES = (
     m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT

@@ -10,6 +10,8 @@
 - MAV_CMD_REQUEST_MESSAGE (512): any message the stub can send; ACCEPTED even when there
   is nothing to send yet (no origin: no GPS_GLOBAL_ORIGIN follows), as ArduPilot does.
 - MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES (520): AUTOPILOT_VERSION.
+- MAV_CMD_GET_HOME_POSITION (410): HOME_POSITION, or FAILED while home is not set (ArduPilot
+  sends the HOME_POSITION just before its ACCEPTED; here it follows the ack).
 - Every other command: UNSUPPORTED. A used parameter that is not finite: DENIED, and the
   command counts as malformed.
 
@@ -96,6 +98,9 @@ def run_command(
                 return _FAILED
             reply = build(message_id)
             return CommandResult(int(m.MAV_RESULT_ACCEPTED), () if reply is None else (reply,))
+        case m.MAV_CMD_GET_HOME_POSITION:
+            reply = build(m.MAVLINK_MSG_ID_HOME_POSITION)
+            return _FAILED if reply is None else CommandResult(int(m.MAV_RESULT_ACCEPTED), (reply,))
         case m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             if p1 != 1.0:
                 return _ACCEPTED

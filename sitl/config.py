@@ -23,7 +23,10 @@ from sitl.status_messages import NoiseOptions
 from sitl.vehicle import ModelOptions
 
 DEFAULT_SITL_CONFIG = CONFIG_DIR / "sitl.toml"
-DEFAULT_LINKS = ("udpin:127.0.0.1:14551", "udpin:127.0.0.1:14550", "tcpin:127.0.0.1:5760")
+DEFAULT_LINKS = ("udpin:127.0.0.1:14551", "udpin:127.0.0.1:14550", "tcpin:127.0.0.1:14550")
+"""The companion's UDP port, a ground station's, and a TCP server on the ground station's
+number: none of them is a port of ArduPilot's SITL (TCP 5760 + 10 N and up), so the stub
+runs beside a real one."""
 DEFAULT_ORIGIN = GeoPoint(-35.363261, 149.165230, 0.0)  # ArduPilot SITL's home (CMAC)
 DEFAULT_START = Pose(0.0, 0.0, 0.0)
 BODY_VELOCITY_MODES = ("at_receipt", "follows_heading")

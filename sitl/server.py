@@ -36,7 +36,7 @@ from guidance.link import Link, LinkClosedError, MavMessage, open_link, parse_li
 from guidance.link import mavlink_dialect as m
 from guidance.link.signing import read_key_file
 from guidance.protocol.geodesy import GeoPoint
-from sitl.ardusub_rules import AUTO, GPS_ENABLE_PARAM, mode_by_name
+from sitl.ardusub_rules import AUTO, DATA_STREAMS, GPS_ENABLE_PARAM, mode_by_name
 from sitl.autopilot import Autopilot, VehicleState
 from sitl.badinput import BadInputLog
 from sitl.clock import SimClock
@@ -47,6 +47,7 @@ from sitl.mission_files import read_mission_file
 from sitl.mission_server import MESSAGE_TYPES as MISSION_MESSAGES
 from sitl.mission_server import MissionProtocol, Outgoing
 from sitl.mission_store import MissionStore, waypoint_items
+from sitl.parameters import STREAM_RATE_SUFFIXES, ParameterTable, stream_rate_param
 from sitl.records import JsonLinesWriter, SetpointRecord, TrackSample
 from sitl.status_messages import POSE_MESSAGES, MissionStatus, TelemetryBuilder
 from sitl.streams import StreamSchedule
@@ -67,6 +68,11 @@ class _Port:
     streams: StreamSchedule
     bad_frames_seen: int = 0
     unknown_seen: int = 0
+
+
+def _param_name(param_id: object) -> str:
+    """A PARAM_* message's name field (pymavlink gives a str, NUL padding removed)."""
+    return param_id.rstrip("\x00") if isinstance(param_id, str) else ""
 
 
 def _bound_url(link: Link) -> str:
@@ -140,6 +146,7 @@ class SitlVehicle:
             request_int=config.mission_request_int,
         )
         self.telemetry = TelemetryBuilder(config.noise, config.firmware_version)
+        self.parameters = ParameterTable(config.sysid)
         self.bad_input = BadInputLog(log)
         self.unhandled: Counter[str] = Counter()
         self._ports: list[_Port] = []
@@ -360,7 +367,14 @@ class SitlVehicle:
         elif kind == "SET_GPS_GLOBAL_ORIGIN":
             self._on_set_origin(msg)
         elif kind == "PARAM_SET":
-            self._on_param_set(port, msg)
+            self._on_param_set(msg)
+        elif kind == "PARAM_REQUEST_LIST":
+            for reply in self.parameters.all_messages():
+                self._send(port, reply)
+        elif kind == "PARAM_REQUEST_READ":
+            self._on_param_read(port, msg)
+        elif kind == "REQUEST_DATA_STREAM":
+            self._on_request_data_stream(port, msg)
         elif kind in MISSION_MESSAGES:
             self._send_outgoing(self.protocol.handle(msg, port.index, self.clock.wall_s()))
             self._log_mission_change()
@@ -391,21 +405,50 @@ class SitlVehicle:
         if before != (ap.mode, ap.armed):
             log.info("%s %s", ap.mode.name, "armed" if ap.armed else "disarmed")
 
-    def _on_param_set(self, port: _Port, msg: MavMessage) -> None:
-        """The one parameter the stub has: the SITL's GPS switch (`GPS_ENABLE_PARAM`),
-        confirmed with PARAM_VALUE as ArduPilot confirms a PARAM_SET."""
-        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
-        if name != GPS_ENABLE_PARAM or not math.isfinite(msg.param_value):
-            self.unhandled[f"PARAM_SET {name}"] += 1
+    def _on_param_set(self, msg: MavMessage) -> None:
+        """PARAM_SET as ArduPilot answers it (sitl/parameters.py): stored and confirmed on
+        every link; an unknown name or a value that is not finite gets no answer. The GPS
+        switch (`GPS_ENABLE_PARAM`) acts on the autopilot at once."""
+        name = _param_name(msg.param_id)
+        value = float(msg.param_value)
+        index = self.parameters.set(name, value)
+        if index is None:
+            if math.isfinite(value):
+                self.unhandled[f"PARAM_SET {name}"] += 1
+            else:
+                self.bad_input.note("malformed parameter", f"PARAM_SET {name} {value}")
             return
-        enabled = msg.param_value != 0.0
-        self.autopilot.set_gps(enabled)
-        log.info("GPS %s", "on" if enabled else "off")
-        value = 1.0 if enabled else 0.0
-        self._send(
-            port,
-            m.MAVLink_param_value_message(name.encode(), value, m.MAV_PARAM_TYPE_INT8, 1, 0),
-        )
+        if name == GPS_ENABLE_PARAM:
+            enabled = self.parameters.value(name) != 0.0
+            self.autopilot.set_gps(enabled)
+            log.info("GPS %s", "on" if enabled else "off")
+        self._broadcast(self.parameters.message(index))
+
+    def _on_param_read(self, port: _Port, msg: MavMessage) -> None:
+        index = self.parameters.find(_param_name(msg.param_id), int(msg.param_index))
+        if index is not None:
+            self._send(port, self.parameters.message(index))
+
+    def _on_request_data_stream(self, port: _Port, msg: MavMessage) -> None:
+        """REQUEST_DATA_STREAM as ArduSub handles it (`DATA_STREAMS`): every message of the
+        group, on this link, at the rate asked (0 or start_stop 0: stopped), overriding
+        what SET_MESSAGE_INTERVAL set, and the link's rate parameter set to match. Stream
+        0 is every group; an unknown group or start_stop is ignored."""
+        stream_id, start_stop = int(msg.req_stream_id), int(msg.start_stop)
+        if start_stop not in (0, 1):
+            return
+        rate_hz = float(msg.req_message_rate) if start_stop == 1 else 0.0
+        if stream_id == m.MAV_DATA_STREAM_ALL:
+            groups = list(STREAM_RATE_SUFFIXES)
+        else:
+            groups = [stream_id] if stream_id in STREAM_RATE_SUFFIXES else []
+        for group in groups:
+            name = stream_rate_param(port.index, group)
+            if name is not None:
+                self.parameters.set(name, rate_hz)
+            for message_id in DATA_STREAMS.get(group, ()):
+                interval_s = 1.0 / rate_hz if rate_hz > 0.0 else None
+                port.streams.set_interval(message_id, interval_s, self.autopilot.time_s)
 
     def _on_set_mode(self, msg: MavMessage) -> None:
         """Legacy SET_MODE: acted on, never acked (confirm through HEARTBEAT)."""

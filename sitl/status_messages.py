@@ -30,6 +30,7 @@ from sitl.ardusub_rules import (
     EKF_KEEPS_POSITION_S,
     EKF_NO_POSITION_FLAGS,
     POSITION_STREAM_LASTS_S,
+    SENSORS,
     base_mode,
     flight_sw_version,
     system_status,
@@ -143,16 +144,9 @@ class TelemetryBuilder:
         )
 
     def sys_status(self) -> MavMessage:
-        sensors = (
-            m.MAV_SYS_STATUS_SENSOR_3D_GYRO
-            | m.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-            | m.MAV_SYS_STATUS_SENSOR_3D_MAG
-            | m.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-            | m.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-            | m.MAV_SYS_STATUS_AHRS
-        )
+        present, enabled, health = SENSORS
         return m.MAVLink_sys_status_message(
-            sensors, sensors, sensors, 100, 16000, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0
+            present, enabled, health, 0, 12600, 0, 100, 0, 0, 0, 0, 0, 0, 0, 0, 0
         )
 
     def autopilot_version(self) -> MavMessage:

@@ -17,7 +17,12 @@ import pytest
 from guidance.config.settings import MissionConfig
 from guidance.protocol.geodesy import GeoPoint
 from guidance.protocol.mission import Mission, MissionItem, mission_items_from_local
-from guidance.service.mission_source import CHECKED_ITEMS, MissionSource
+from guidance.service.mission_source import (
+    CHECKED_ITEMS,
+    CLEARED,
+    NONE_ON_AUTOPILOT,
+    MissionSource,
+)
 from guidance.service.reports import Counters, Reporter
 
 ORIGIN = GeoPoint(47.0, 8.0, 0.0)
@@ -49,7 +54,7 @@ def survey(waypoints: int, moved: int | None = None) -> list[MissionItem]:
 
 
 async def flying(
-    vehicle: VehicleMission,
+    vehicle: VehicleMission, cleared: list[bool] | None = None
 ) -> tuple[MissionSource, list[Mission], Counters, asyncio.Task[None]]:
     counters, accepted = Counters(), []
     source = MissionSource(
@@ -59,6 +64,7 @@ async def flying(
         Reporter(None),
         client=lambda: vehicle,  # type: ignore[arg-type, return-value]
         on_mission=accepted.append,
+        on_cleared=lambda: (cleared if cleared is not None else []).append(True),
     )
     source.set_origin(ORIGIN)
     task = asyncio.create_task(source.run())
@@ -123,3 +129,45 @@ async def test_a_new_item_count_is_found_by_the_next_poll() -> None:
         await stopped(task)
     assert len(vehicle.checks) - checks_before == 1
     assert len(accepted[1].waypoints_m) == 6
+
+
+async def test_a_cleared_mission_is_dropped_and_says_why(caplog: pytest.LogCaptureFixture) -> None:
+    """MISSION_CLEAR_ALL (MAVProxy's `wp clear`) leaves home alone on the vehicle: the mission
+    held is dropped, not kept in force, and an INFO line and `missing` say why."""
+    vehicle, cleared = VehicleMission(survey(4)), []
+    source, accepted, _, task = await flying(vehicle, cleared)
+    try:
+        await until(lambda: len(accepted) == 1, "the first mission")
+        with caplog.at_level("INFO", logger="guidance.service"):
+            vehicle.items = vehicle.items[:1]  # home only
+            await until(lambda: cleared, "the cleared mission")
+            await until(lambda: len(vehicle.checks) >= 3, "polls after the clear")
+        vehicle.items = survey(5)
+        await until(lambda: len(accepted) == 2, "the next mission")
+    finally:
+        await stopped(task)
+    assert cleared == [True]  # once, however many polls saw the empty mission
+    assert source.mission is accepted[1]
+    assert len(accepted[1].waypoints_m) == 5
+    records = [r for r in caplog.records if CLEARED in r.getMessage()]
+    assert len(records) == 1 and records[0].levelname == "INFO"
+    assert not [r for r in caplog.records if r.levelno >= 40]  # no ERROR
+
+
+async def test_an_empty_mission_on_a_fresh_autopilot_is_normal_info_once(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    vehicle, cleared = VehicleMission(survey(4)[:1]), []
+    with caplog.at_level("INFO", logger="guidance.service"):
+        source, accepted, _, task = await flying(vehicle, cleared)
+        try:
+            await until(lambda: vehicle.full_downloads >= 1, "the first download")
+            source.download()
+            await until(lambda: vehicle.full_downloads >= 2, "a second download")
+        finally:
+            await stopped(task)
+    assert accepted == [] and cleared == [] and source.mission is None
+    assert source.missing == NONE_ON_AUTOPILOT
+    said = [r for r in caplog.records if NONE_ON_AUTOPILOT in r.getMessage()]
+    assert len(said) == 1 and said[0].levelname == "INFO"
+    assert not [r for r in caplog.records if r.levelno >= 30]

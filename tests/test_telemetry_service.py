@@ -46,12 +46,12 @@ def _free(kind: int, port: int) -> bool:
 
 
 def free_demo_instance() -> int:
-    """A SITL instance whose ports (UDP 14550/14551 and TCP 5760, + 10 N) are free now."""
+    """A SITL instance whose ports (UDP 14550/14551 and TCP 14550, + 10 N) are free now."""
     for instance in random.sample(range(30, 100), 70):
         shift = 10 * instance
         udp = [14550 + shift, 14551 + shift]
         if all(_free(socket.SOCK_DGRAM, p) for p in udp) and _free(
-            socket.SOCK_STREAM, 5760 + shift
+            socket.SOCK_STREAM, 14550 + shift
         ):
             return instance
     raise AssertionError("no free SITL instance")

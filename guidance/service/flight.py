@@ -71,6 +71,12 @@ class Flight:
         self.complete = False
         self.hold_point = None
 
+    def unload(self) -> None:
+        """Nothing to fly (the autopilot's mission was cleared)."""
+        self.mission = None
+        self.complete = False
+        self.hold_point = None
+
     def path_from(
         self, start: tuple[float, float], resumed: bool, down_m: float | None
     ) -> ReferencePath | None:

@@ -10,6 +10,9 @@ count or item starts a full download. So a poll costs the same for 4 waypoints a
 and an edit that keeps the item count is found within `ceil(items / CHECKED_ITEMS)` polls
 (a change of count at the next one, and ArduPilot's own signs of a change at once).
 
+A mission of home alone (count 1, or 0) is no mission: a fresh autopilot's, or one a ground
+station cleared (MISSION_CLEAR_ALL, MAVProxy's `wp clear`). The mission held is dropped
+(`on_cleared`), so engaging flies nothing, and `missing` says why there is nothing to fly.
 A mission that arrives before the EKF origin waits for it. A download that fails is retried
 after `RETRY_S`; one refused while a ground station uploads is normal traffic, not a
 warning (docs/design.md section 4.13).
@@ -43,6 +46,9 @@ RETRY_S = 2.0
 """A failed download is tried again this long after."""
 POLL_DUTY_FACTOR = 20.0
 """Mission polls are spaced at least this many download durations apart."""
+NOT_DOWNLOADED = "no mission downloaded yet"
+NONE_ON_AUTOPILOT = "the autopilot holds no mission"
+CLEARED = "the mission was cleared on the autopilot"
 CHECKED_ITEMS = 8
 """Items a poll compares with the mission held (all of them for a mission of up to 8 waypoints,
 which a poll checks in full)."""
@@ -66,7 +72,8 @@ class MissionSource:
     """Downloads and accepts the autopilot's mission; `run()` is the mission task.
 
     `client` gives the mission client of the current link (None before the autopilot is
-    found); `on_mission` is called with every new mission accepted.
+    found); `on_mission` is called with every new mission accepted, `on_cleared` when the
+    autopilot's mission was cleared.
     """
 
     def __init__(
@@ -78,6 +85,7 @@ class MissionSource:
         *,
         client: Callable[[], MissionClient | None],
         on_mission: Callable[[Mission], None],
+        on_cleared: Callable[[], None],
     ) -> None:
         self._config = config
         self._min_waypoints = min_waypoints
@@ -85,6 +93,7 @@ class MissionSource:
         self._reporter = reporter
         self._client = client
         self._on_mission = on_mission
+        self._on_cleared = on_cleared
         self._trigger = asyncio.Event()
         self._watcher: MissionWatcher | None = None
         self._pending: list[MissionItem] | None = None
@@ -92,6 +101,8 @@ class MissionSource:
         self._check_cursor = 0
         self.origin: GeoPoint | None = None
         self.mission: Mission | None = None
+        self.missing = NOT_DOWNLOADED
+        """Why there is no mission to fly, while `mission` is None."""
 
     def watch(self, target: tuple[int, int]) -> None:
         """The autopilot is found: watch its mission messages, and download."""
@@ -186,8 +197,13 @@ class MissionSource:
 
     def accept(self, items: list[MissionItem]) -> None:
         """Check `items` against the EKF origin; a new mission goes to `on_mission`."""
+        if len(items) <= 1:
+            self._no_mission()
+            return
         if self.origin is None:
             log.info("mission of %d items waits for the EKF origin", len(items))
+            if self.mission is None:
+                self.missing = "the mission waits for the EKF origin"
             self._pending = items
             return
         self._pending = None
@@ -202,6 +218,8 @@ class MissionSource:
             self._counters.missions_rejected += 1
             kept = "the previous mission stays in force" if self.mission else "nothing to fly"
             log.error("mission rejected: %s (%s)", exc, kept)
+            if self.mission is None:
+                self.missing = f"mission rejected: {exc}"
             self._reporter.event(
                 "mission_rejected", f"mission rejected: {exc}; {kept}", reason=str(exc)
             )
@@ -210,3 +228,17 @@ class MissionSource:
             return
         self.mission = mission
         self._on_mission(mission)
+
+    def _no_mission(self) -> None:
+        """The autopilot holds home alone: normal on a fresh autopilot (said once), a
+        cleared mission when one was held (dropped: nothing is flown)."""
+        self._pending = None
+        if self.mission is not None:
+            self.mission = None
+            self.missing = CLEARED
+            log.info("%s: nothing to fly until a mission is uploaded", CLEARED)
+            self._reporter.event("mission_cleared", f"{CLEARED}: nothing to fly")
+            self._on_cleared()
+        elif self.missing not in (NONE_ON_AUTOPILOT, CLEARED):
+            self.missing = NONE_ON_AUTOPILOT
+            log.info("%s: waiting for one", NONE_ON_AUTOPILOT)

@@ -38,6 +38,7 @@ class Counters:
     mission_checks: int = 0  # polls that compared a few items with the mission held
     missions_rejected: int = 0
     reconnects: int = 0
+    stream_rate_resets: int = 0  # times the poses fell short of the asked rate, asked again
     reboots: int = 0
     # Noise on the link (from `LinkStats`, summed over reconnects).
     bad_frames: int = 0

@@ -38,6 +38,7 @@ from guidance.service.engagement import ENGAGED_STATES, Inputs, State, next_stat
 from guidance.service.flight import Flight
 from guidance.service.hang_switch import HangSwitch
 from guidance.service.mission_source import MissionSource
+from guidance.service.pose_rate import STUBBORN_RETRY_S, PoseRateWatch, ShortRate
 from guidance.service.reports import Counters, Reporter, final_line, mission_payload, state_payload
 from guidance.service.sdnotify import Notifier, WatchdogPolicy, feed_watchdog
 from guidance.service.setpoint_stream import SetpointStream
@@ -99,6 +100,7 @@ class GuidanceService:
             self.reports,
             client=lambda: self.connection.mission_client,
             on_mission=self._on_mission,
+            on_cleared=self._on_mission_cleared,
         )
         self.flight = Flight(config.controller, config.mission, config.depth)
         self.stream = SetpointStream(
@@ -125,6 +127,8 @@ class GuidanceService:
         self._assembler = PoseAssembler(config.loop.max_pose_range_m)
         self.last_pose: PoseSample | None = None
         self._last_pose_s = -math.inf
+        self._pose_rate = PoseRateWatch(config.autopilot.pose_rate_hz)
+        self._pose_rate_said: set[bool] = set()  # ShortRate.stubborn values logged
         self._pose_ok = False
         self._pose_timer: asyncio.TimerHandle | None = None
         self.navigation = NavigationHealth()
@@ -253,6 +257,25 @@ class GuidanceService:
         self.connection.request_streams(
             self.config.autopilot.pose_rate_hz, origin_known=self.origin is not None
         )
+        self._pose_rate.requested(self.clock())
+
+    def _on_short_pose_rate(self, short: ShortRate) -> None:
+        """Poses fell short of the asked rate (someone else on the link reset the streams,
+        docs/design.md section 4.3): ask again, and say so the first time, and the first
+        time asking again does not help."""
+        self.counters.stream_rate_resets += 1
+        said = f"poses arrive at {short.measured_hz:.1f} Hz, asked {short.asked_hz:g} Hz"
+        if short.stubborn not in self._pose_rate_said:
+            self._pose_rate_said.add(short.stubborn)
+            if short.stubborn:
+                message = f"{said} after asking again: asking every {STUBBORN_RETRY_S:g} s"
+            else:
+                message = f"{said} (another client on the link reset the streams?): asked again"
+            log.warning("%s (counted as stream_rate_resets)", message)
+            self.reports.event("streams", message, measured_hz=short.measured_hz)
+        else:
+            log.debug("%s: asking again", said)
+        self._request_streams()
 
     def _on_message(self, msg: MavMessage) -> None:
         kind = msg.get_type()
@@ -289,6 +312,7 @@ class GuidanceService:
             self._on_pose_problem(problem)
 
     def _on_local_position(self, msg: MavMessage) -> None:
+        self._pose_rate.pose(self.clock())
         result = self._assembler.position(msg.time_boot_ms, msg.x, msg.y, msg.z)
         if isinstance(result, PoseRejected):
             self._on_pose_problem(result)
@@ -455,6 +479,10 @@ class GuidanceService:
                 self.flight.restart_done_check()
         self._update_state()
 
+    def _on_mission_cleared(self) -> None:
+        self.flight.unload()
+        self._update_state()
+
     # ------------------------------------------------------------------ state machine
 
     def _inputs(self) -> Inputs:
@@ -476,10 +504,13 @@ class GuidanceService:
         new = next_state(previous, inputs)
         engaged = previous in ENGAGED_STATES and inputs.guided_and_armed
         if new is State.WAITING_FOR_MISSION and engaged:
-            # Still engaged, but the mission's frame is gone (the autopilot restarted and the
-            # EKF origin is being learnt again): zero until it is back, as in a fault, or the
-            # last command would stay in force meanwhile.
-            self.fault_reason = "EKF origin lost (autopilot restarted): waiting for it"
+            # Still engaged, but the mission or its frame is gone (cleared by a ground
+            # station; the autopilot restarted and the EKF origin is being learnt again):
+            # zero until it is back, as in a fault, or the last command would stay in force.
+            if self.origin is None:
+                self.fault_reason = "EKF origin lost (autopilot restarted): waiting for it"
+            else:
+                self.fault_reason = f"{self.missions.missing}: commanding zero"
             new = State.FAULT
         if new is State.TRACKING and previous is not State.TRACKING:
             assert self.last_pose is not None
@@ -492,6 +523,8 @@ class GuidanceService:
             self.flight.record_progress(leg, self.controller.reference_finished)
         self.state = new
         reason = self.fault_reason if new is State.FAULT else ""
+        if new is State.WAITING_FOR_MISSION and self.connection.target is not None:
+            reason = self.missions.missing if self.flight.mission is None else "no EKF origin yet"
         if new is State.FAULT:
             self.counters.faults += 1
             self.last_fault = reason
@@ -579,6 +612,8 @@ class GuidanceService:
             streams_stale = now - self._last_pose_s > STREAM_STALE_S or self.origin is None
             if streams_stale and now - connection.last_request_s > REQUEST_RETRY_S:
                 self._request_streams()
+            elif (short := self._pose_rate.check(now)) is not None:
+                self._on_short_pose_rate(short)
             if self.config.autopilot.engage and self.state is State.READY:
                 connection.request_engagement(now, self.mode, self.armed)
 

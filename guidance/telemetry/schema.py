@@ -14,7 +14,8 @@ value does not exist (no pose before the autopilot is heard, no virtual point fo
 Unknown fields are errors, except in events, which may carry extra flat fields
 (`EVENT_EXTRA_RULE`). Integers follow JSON Schema: a number with no fractional part (`2` or
 `2.0`). `validate(kind, message)` lists every problem; an empty list means the message
-conforms. `schema_markdown()` renders the tables that `docs/telemetry.md` carries.
+conforms. `schema_markdown()` renders the tables that `docs/telemetry.md` carries;
+`json_schema` renders the same definitions as a JSON Schema document.
 
 A `setpoint` message carries a batch: every command sent since the previous one, each an
 object with its own wall-clock stamp (`setpoints`), so the 50 Hz commands reach telemetry in
@@ -31,6 +32,8 @@ from enum import Enum
 
 SCHEMA_VERSION = 2
 """2: a `setpoint` message carries a batch of setpoints (`setpoints`), not one."""
+VERSION_FIELD = "schema_version"
+"""The envelope field that must equal `SCHEMA_VERSION`."""
 
 KINDS = ("state", "setpoint", "mission", "event")
 
@@ -45,7 +48,15 @@ STATES = (
 )
 """The engagement states, and `stopped`: the last state sample, sent as the service stops."""
 
-_IDENTIFIER = re.compile(r"^[a-z][a-z0-9_]*$")
+NAME_PATTERN = r"^[a-z][a-z0-9_]*$"
+"""Lower-case snake_case: event kinds, the names of extra event fields and of counters."""
+_IDENTIFIER = re.compile(NAME_PATTERN)
+
+GEOGRAPHIC_POINTS: Mapping[str, tuple[str, ...]] = {"mission": ("waypoints_global",)}
+"""The fields of each kind whose points are [lat_deg, lon_deg, alt_m or null], checked
+against `LATITUDE_DEG` and `LONGITUDE_DEG`."""
+LATITUDE_DEG = (-90.0, 90.0)
+LONGITUDE_DEG = (-180.0, 180.0)
 
 EVENT_EXTRA_RULE = (
     "Events may carry further fields: lower-case snake_case names (units in the name), "
@@ -88,7 +99,7 @@ class Field:
 NUM, INT, STR = FieldType.NUMBER, FieldType.INTEGER, FieldType.STRING
 
 ENVELOPE: tuple[Field, ...] = (
-    Field("schema_version", INT, f"Schema version, {SCHEMA_VERSION} for this document.", minimum=1),
+    Field(VERSION_FIELD, INT, f"Schema version, {SCHEMA_VERSION} for this document.", minimum=1),
     Field("vehicle", STR, "Vehicle name, the key chunk after the prefix."),
     Field(
         "stamp_unix_s", NUM, "Wall-clock time of publication, seconds since 1970 (UTC).", minimum=0
@@ -192,7 +203,7 @@ _EVENT: tuple[Field, ...] = (
         "kind",
         STR,
         "What happened: `state`, `fault`, `mission_rejected`, ...",
-        pattern=_IDENTIFIER.pattern,
+        pattern=NAME_PATTERN,
     ),
     Field("message", STR, "One line for a human."),
     Field("t_s", NUM, "Service time of the event.", optional=True, nullable=True),
@@ -242,7 +253,7 @@ def _json_type(value: object) -> str:
 def _number(value: object) -> str | None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         return f"expected a number, got {_json_type(value)}"
-    if not math.isfinite(value):
+    if isinstance(value, float) and not math.isfinite(value):  # an int of any size is finite
         return f"must be finite, got {value}"
     return None
 
@@ -363,21 +374,35 @@ def _extra_problem(name: str, value: object) -> str | None:
 def _cross_problems(kind: str, message: Mapping[str, object]) -> list[str]:
     """Checks across fields: version, and the mission's two waypoint lists."""
     problems: list[str] = []
-    version = message.get("schema_version")
+    version = message.get(VERSION_FIELD)
     if isinstance(version, int | float) and version != SCHEMA_VERSION:
-        problems.append(f"schema_version: expected {SCHEMA_VERSION}, got {version}")
+        problems.append(f"{VERSION_FIELD}: expected {SCHEMA_VERSION}, got {version}")
     ned, geo = message.get("waypoints_ned_m"), message.get("waypoints_global")
-    if kind == "mission" and isinstance(ned, list | tuple) and isinstance(geo, list | tuple):
-        if len(ned) != len(geo):
-            problems.append(f"waypoints_global: {len(geo)} points, waypoints_ned_m has {len(ned)}")
-        for index, point in enumerate(geo):
-            if (
-                isinstance(point, list | tuple)
-                and _point(point) is None
-                and not (-90 <= point[0] <= 90 and -180 <= point[1] <= 180)
-            ):
-                problems.append(f"waypoints_global[{index}]: latitude or longitude out of range")
+    if (
+        kind == "mission"
+        and isinstance(ned, list | tuple)
+        and isinstance(geo, list | tuple)
+        and len(ned) != len(geo)
+    ):
+        problems.append(f"waypoints_global: {len(geo)} points, waypoints_ned_m has {len(ned)}")
+    for name in GEOGRAPHIC_POINTS.get(kind, ()):
+        points = message.get(name)
+        for index, point in enumerate(points if isinstance(points, list | tuple) else ()):
+            if isinstance(point, list | tuple) and _point(point) is None and not _on_globe(point):
+                problems.append(f"{name}[{index}]: latitude or longitude out of range")
     return problems
+
+
+def _on_globe(point: list[object] | tuple[object, ...]) -> bool:
+    """Whether a point [lat_deg, lon_deg, ...] is within `LATITUDE_DEG` and `LONGITUDE_DEG`."""
+    (south, north), (west, east) = LATITUDE_DEG, LONGITUDE_DEG
+    latitude, longitude = point[0], point[1]
+    return (
+        isinstance(latitude, int | float)
+        and isinstance(longitude, int | float)
+        and south <= latitude <= north
+        and west <= longitude <= east
+    )
 
 
 def validate(kind: str, message: object) -> list[str]:
