@@ -156,8 +156,9 @@ async def test_depth_followed_over_mavlink_with_the_law_in_the_setpoints() -> No
         sent = []
         while True:
             position = await gcs.wait_for("LOCAL_POSITION_NED")
-            vz = law.step(1.5, position.z, position.time_boot_ms / 1000.0)
-            sent.append(vz)
+            t_s = position.time_boot_ms / 1000.0
+            vz = law.step(1.5, position.z, t_s)
+            sent.append((t_s, vz))
             gcs.send(
                 m.MAVLink_set_position_target_local_ned_message(
                     0, 1, 1, m.MAV_FRAME_BODY_NED, SURGE_YAW_RATE,
@@ -177,5 +178,9 @@ async def test_depth_followed_over_mavlink_with_the_law_in_the_setpoints() -> No
         held = sim.state.down_m
     assert held == pytest.approx(1.5, abs=0.02)
     assert max(sim.track, key=lambda s: s.down_m).down_m <= 1.5 + 0.03
-    assert max(abs(v) for v in sent) <= SETTINGS.max_speed_m_s
-    assert all(abs(b - a) <= 0.2 * 0.25 for a, b in itertools.pairwise([0.0, *sent]))
+    assert max(abs(vz) for _, vz in sent) <= SETTINGS.max_speed_m_s
+    # Limited by the law's acceleration over the time between the poses it was given (the
+    # simulated time: a busy machine that skips poses makes larger, not steeper, steps).
+    assert sent[0][1] == 0.0
+    for (t0, vz0), (t1, vz1) in itertools.pairwise(sent):
+        assert abs(vz1 - vz0) <= SETTINGS.max_accel_m_s2 * (t1 - t0) + 1e-9
