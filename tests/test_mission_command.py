@@ -12,7 +12,7 @@ import pytest
 
 from guidance.cli import DAEMON_ONLY_SCRIPT
 from guidance.link import client_url
-from guidance.protocol.ardupilot_mission import ItemFields, stored_difference
+from guidance.protocol.ardupilot_mission import stored_differences
 from guidance.protocol.mission_files import MissionFile, read_mission_file
 from guidance.tools.ports import free_udp_port
 from sitl.process import SitlProcess
@@ -38,14 +38,7 @@ async def stub() -> AsyncIterator[SitlProcess]:
 
 
 def differences(a: MissionFile, b: MissionFile) -> list[str]:
-    assert len(a.items) == len(b.items), (len(a.items), len(b.items))
-    return [
-        f"seq {x.seq}: {d}"
-        for x, y in zip(a.items, b.items, strict=True)
-        if (
-            d := stored_difference(ItemFields.from_mission_item(x), ItemFields.from_mission_item(y))
-        )
-    ]
+    return stored_differences(a.items, b.items)
 
 
 async def test_upload_a_plan_download_both_formats_compare_and_clear(

@@ -11,7 +11,6 @@ import importlib.resources
 import json
 import math
 import re
-import signal
 import tomllib
 from collections import Counter
 from collections.abc import Callable
@@ -24,7 +23,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from jsonschema import Draft202012Validator
 from referencing import Registry, Resource
-from telemetry_support import endpoint, finish, guidance, reaped, wait_for
 from test_telemetry_schema import (
     EXAMPLES,
     event_message,
@@ -33,13 +31,11 @@ from test_telemetry_schema import (
     setpoint_sample,
     state_message,
 )
-from test_telemetry_service import fly_demo, service_config
+from test_telemetry_service import record_demo_flight
 
 from guidance.telemetry import json_schema, schema
 from guidance.telemetry.publisher import message_key
 from guidance.telemetry.recording import read_recording
-from guidance.telemetry.subscriber import GONE
-from guidance.tools.ports import free_tcp_port
 
 ROOT = Path(__file__).resolve().parent.parent
 Message = dict[str, Any]
@@ -157,17 +153,7 @@ def test_the_document_names_the_keys_and_the_encoding_the_publisher_uses() -> No
 def flown(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[str, Message]]:
     """(kind, message) of every message a `guidance record` process received from a SITL
     flight (`guidance demo`: the stub, a ground station and the service), first to last."""
-    tmp_path = tmp_path_factory.mktemp("flight")
-    port = free_tcp_port()
-    config = service_config(tmp_path, listen=[], connect=[endpoint(port)])
-    recording = tmp_path / "flight.jsonl"
-    with reaped(guidance("record", str(recording), "--listen", endpoint(port))) as recorder:
-        assert recorder.stderr is not None
-        assert "recording to" in recorder.stderr.readline()  # it listens now
-        code, out = fly_demo(tmp_path, config)
-        assert code == 0, out
-        wait_for(lambda: f'"kind":"{GONE}"' in recording.read_text(), what="the service to stop")
-        finish(recorder, signal.SIGINT)
+    recording = record_demo_flight(tmp_path_factory.mktemp("flight"))
     samples = read_recording(recording).samples
     return [(s.kind, s.message) for s in samples if s.kind in schema.KINDS and s.message]
 

@@ -81,14 +81,14 @@ def by_kind(recording: Recording, kind: str) -> list[dict[str, object]]:
     return [s.message for s in recording.samples if s.kind == kind and s.message is not None]
 
 
-def test_a_sitl_flight_is_recorded_valid_and_plots_to_the_stubs_own_track(
-    tmp_path: Path,
-) -> None:
-    # The recorder listens and the service connects to it as it starts, so the recording
-    # holds everything from the first event on (a late subscriber gets only the latest).
+def record_demo_flight(tmp_path: Path) -> Path:
+    """`guidance demo` flown with a `guidance record` process listening; its recording once
+    the service's liveliness token is gone. The recorder listens and the service connects to
+    it as it starts, so the recording holds everything from the first event on (a late
+    subscriber gets only the latest)."""
     port = free_tcp_port()
     config = service_config(tmp_path, listen=[], connect=[endpoint(port)])
-    recording, image = tmp_path / "flight.jsonl", tmp_path / "flight.png"
+    recording = tmp_path / "flight.jsonl"
     with reaped(guidance("record", str(recording), "--listen", endpoint(port))) as recorder:
         assert recorder.stderr is not None
         assert "recording to" in recorder.stderr.readline()  # it listens now
@@ -97,6 +97,13 @@ def test_a_sitl_flight_is_recorded_valid_and_plots_to_the_stubs_own_track(
         wait_for(lambda: f'"kind":"{GONE}"' in recording.read_text(), what="the service to stop")
         finish(recorder, signal.SIGINT)
         assert recorder.returncode == 0
+    return recording
+
+
+def test_a_sitl_flight_is_recorded_valid_and_plots_to_the_stubs_own_track(
+    tmp_path: Path,
+) -> None:
+    recording, image = record_demo_flight(tmp_path), tmp_path / "flight.png"
     flown = read_recording(recording)
     assert flown.skipped == []
     invalid = [(s.kind, s.problems) for s in flown.samples if not s.valid]

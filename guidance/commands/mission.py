@@ -20,12 +20,11 @@ import argparse
 import asyncio
 import contextlib
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 from guidance.link import Link, LinkClosedError, LinkUrlError, mavlink_dialect, open_link
-from guidance.protocol.ardupilot_mission import ItemFields, stored_difference
-from guidance.protocol.mission import MissionError, MissionItem
+from guidance.protocol.ardupilot_mission import stored_differences
+from guidance.protocol.mission import MissionError
 from guidance.protocol.mission_client import MissionClient, standalone_client
 from guidance.protocol.mission_files import (
     MissionFile,
@@ -166,27 +165,12 @@ async def _upload(client: MissionClient, mission: MissionFile, file: str, *, ver
     done = f"uploaded {len(mission.items)} items from {file} (seq 1-{len(mission.items)})"
     if not verify:
         return done
-    differences = mission_differences(sent, await client.download())
+    differences = stored_differences(sent[1:], (await client.download())[1:])
     if differences:
         raise VehicleError(
             f"{done}, but the mission read back differs: " + "; ".join(differences[:5])
         )
     return f"{done}; read back, the same as ArduSub stores it"
-
-
-def mission_differences(sent: Sequence[MissionItem], got: Sequence[MissionItem]) -> list[str]:
-    """How a downloaded mission differs from the one uploaded, item by item as ArduSub stores
-    them (seq 0 is the vehicle's home: not compared)."""
-    if len(sent) != len(got):
-        return [f"{len(got) - 1} items on the vehicle, {len(sent) - 1} sent"]
-    differences = []
-    for want, have in zip(sent[1:], got[1:], strict=True):
-        difference = stored_difference(
-            ItemFields.from_mission_item(want), ItemFields.from_mission_item(have)
-        )
-        if difference:
-            differences.append(f"seq {want.seq}: {difference}")
-    return differences
 
 
 async def _download(client: MissionClient, file: str) -> str:

@@ -316,3 +316,19 @@ def stored_difference(sent: ItemFields, got: ItemFields) -> str:
         if not abs(want.alt_m - have.alt_m) <= ALTITUDE_STORED_M:
             return f"altitude {have.alt_m:g} m, sent {want.alt_m:g} m"
     return ""
+
+
+def stored_differences(sent: Sequence[MissionItem], got: Sequence[MissionItem]) -> list[str]:
+    """How items read back differ from the items sent, item by item as ArduSub stores them
+    (`stored_difference`; both from the same seq on, home aside): one line per item that
+    differs, or one for a different number of items."""
+    if len(sent) != len(got):
+        return [f"{len(got)} items on the vehicle, {len(sent)} sent"]
+    differences = []
+    for want, have in zip(sent, got, strict=True):
+        difference = stored_difference(
+            ItemFields.from_mission_item(want), ItemFields.from_mission_item(have)
+        )
+        if difference:
+            differences.append(f"seq {want.seq}: {difference}")
+    return differences

@@ -14,7 +14,7 @@ from conftest import record_figures
 from harness import REPO
 
 from guidance.cli import DAEMON_ONLY_SCRIPT
-from guidance.protocol.ardupilot_mission import ItemFields, stored_difference
+from guidance.protocol.ardupilot_mission import stored_differences
 from guidance.protocol.mission_files import MissionFile, read_mission_file
 from guidance.tools.ardusub_pilot import Pilot
 from guidance.tools.ardusub_sitl import ArduSubSitl
@@ -32,14 +32,7 @@ def guidance(*args: str) -> str:
 
 
 def differences(a: MissionFile, b: MissionFile) -> list[str]:
-    assert len(a.items) == len(b.items), (len(a.items), len(b.items))
-    return [
-        f"seq {x.seq}: {d}"
-        for x, y in zip(a.items, b.items, strict=True)
-        if (
-            d := stored_difference(ItemFields.from_mission_item(x), ItemFields.from_mission_item(y))
-        )
-    ]
+    return stored_differences(a.items, b.items)
 
 
 def test_plans_go_up_come_back_the_same_and_clear(
