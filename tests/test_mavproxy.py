@@ -20,6 +20,7 @@ import asyncio
 import contextlib
 import json
 import sys
+import time
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -130,10 +131,12 @@ async def test_through_mavproxy_the_polyline_is_flown_and_stream_resets_are_undo
                 finally:
                     await pilot.close()
             finally:
+                heard_until_s = time.monotonic()
                 tap.close()
         code, _ = await rig.service.stop()
     assert code == 0
-    recoveries = rate_recoveries(tap.arrivals_s, EXPECTED_HZ)
+    # A reset in the last moments has not had the time to be undone before the listener went.
+    recoveries = rate_recoveries(tap.arrivals_s, EXPECTED_HZ, until_s=heard_until_s - 2.0)
     print(f"\nbehind MAVProxy, back at the asked rate after {_seconds(recoveries)} s")
     assert recoveries, "MAVProxy never reset the streams during the flight"
     assert all(r.recovered_after_s <= 1.0 for r in recoveries), recoveries

@@ -159,10 +159,13 @@ class RateRecovery:
 
 
 def rate_recoveries(
-    arrivals_s: Sequence[float], expected_hz: float, since_s: float = -math.inf
+    arrivals_s: Sequence[float],
+    expected_hz: float,
+    since_s: float = -math.inf,
+    until_s: float = math.inf,
 ) -> list[RateRecovery]:
-    """The stream resets in `arrivals_s` (sorted times of one message) that began after
-    `since_s`, and their recoveries."""
+    """The stream resets in `arrivals_s` (sorted times of one message) that began between
+    `since_s` and `until_s`, and their recoveries (judged on all the arrivals)."""
     needed = RECOVERED_FRACTION * expected_hz * RECOVERY_WINDOW_S
     recoveries: list[RateRecovery] = []
     i = 1
@@ -170,6 +173,8 @@ def rate_recoveries(
         if arrivals_s[i] - arrivals_s[i - 1] < RESET_GAP_S or arrivals_s[i - 1] < since_s:
             i += 1
             continue
+        if arrivals_s[i - 1] > until_s:
+            break
         reset_s = arrivals_s[i - 1]
         j = i
         while j < len(arrivals_s):

@@ -13,6 +13,7 @@ service tracks and holds.
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 from conftest import record_figures
@@ -47,11 +48,19 @@ def test_the_polyline_is_flown_behind_mavproxy_and_its_stream_resets_are_undone(
                 pilot, telemetry, "default polyline 0.5 behind MAVProxy", "polyline", 0.5,
                 hold_s=HOLD_S,
             )  # fmt: skip
+            stopped_s = time.monotonic()
             assert service.stop() == 0
             log = service.log()
     finally:
         tap.close()
-    recoveries = rate_recoveries(tap.arrivals_s, POSE_RATE_HZ, since_s=result.tracking_s)
+    # The gaps while the service was there to undo them: from tracking until it stopped,
+    # less the time it is given to undo one.
+    recoveries = rate_recoveries(
+        tap.arrivals_s,
+        POSE_RATE_HZ,
+        since_s=result.tracking_s,
+        until_s=stopped_s - 2 * RECOVERED_WITHIN_S,
+    )
     after = sorted(round(r.recovered_after_s, 2) for r in recoveries)
     final = next(line for line in log.splitlines() if "guidance stopped" in line)
     requests = json.loads(final.split(" counters ", 1)[1])["stream_rate_resets"]
