@@ -26,6 +26,7 @@ from e2e_support import SPEEDUP, ServiceProcess, StubFlight, StubPilot, surge_an
 from guidance.link import open_link
 from guidance.link.signing import read_key_file
 from guidance.tools.ports import free_udp_port
+from guidance.tools.rig import read_json_lines
 from sitl.faultproxy import FaultProxy, FaultSpec
 from sitl.process import SitlProcess
 
@@ -37,16 +38,6 @@ PASSPHRASE = "correct horse battery staple"
 LOG_SLACK_S = 0.2
 """How late the test may read a service log line on a loaded two-core machine (the line's
 time is when the test read it from the service's pipe, not when it was written)."""
-
-
-def read_json_lines(path: Path) -> list[dict[str, Any]]:
-    """A JSON-lines log the stub is still writing: a last line cut short is left out."""
-    lines = path.read_text().splitlines()
-    records = [json.loads(line) for line in lines[:-1]]
-    if lines:
-        with contextlib.suppress(json.JSONDecodeError):
-            records.append(json.loads(lines[-1]))
-    return records
 
 
 @dataclass

@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from e2e_support import ServiceProcess, StubFlight
-from fault_support import read_json_lines
 from telemetry_support import endpoint, guidance
+
+from guidance.tools.rig import read_json_lines
 
 ORIGIN = (-35.363261, 149.165230)
 WAIT_S = 30.0

@@ -47,6 +47,9 @@ EXPECTED_HZ = POSE_RATE_HZ * SPEEDUP
 """The service asks for 50 Hz of simulated time: 100 poses per wall second."""
 DEFAULT = '[controller]\nname = "extended"\n[controller.extended]\nfully_actuated = true\n'
 DONE = "mission done (within tolerance)"
+JUDGED_BEFORE_S = 2.0
+"""Gaps in the poses that began this close to the listener's end are not judged: the
+service has not had the time to undo them."""
 
 
 @dataclass
@@ -83,12 +86,14 @@ async def stub_and_service(
 
 
 async def _until_a_reset_is_undone(tap: PoseTap, timeout_s: float = 25.0) -> None:
-    """Until the listener has seen one of MAVProxy's stream resets (every 15 s) end."""
+    """Until the listener has seen one of MAVProxy's stream resets (every 15 s) end, and
+    `JUDGED_BEFORE_S` more (the gaps of the last moments are not judged)."""
     async with asyncio.timeout(timeout_s):
         while not [
             r for r in rate_recoveries(tap.arrivals_s, EXPECTED_HZ) if r.recovered_after_s < 5
         ]:
             await asyncio.sleep(0.2)
+    await asyncio.sleep(JUDGED_BEFORE_S + 0.5)
 
 
 async def _logged_after(service: ServiceProcess, since: int, text: str) -> None:
@@ -136,7 +141,9 @@ async def test_through_mavproxy_the_polyline_is_flown_and_stream_resets_are_undo
         code, _ = await rig.service.stop()
     assert code == 0
     # A reset in the last moments has not had the time to be undone before the listener went.
-    recoveries = rate_recoveries(tap.arrivals_s, EXPECTED_HZ, until_s=heard_until_s - 2.0)
+    recoveries = rate_recoveries(
+        tap.arrivals_s, EXPECTED_HZ, until_s=heard_until_s - JUDGED_BEFORE_S
+    )
     print(f"\nbehind MAVProxy, back at the asked rate after {_seconds(recoveries)} s")
     assert recoveries, "MAVProxy never reset the streams during the flight"
     assert all(r.recovered_after_s <= 1.0 for r in recoveries), recoveries

@@ -175,6 +175,16 @@ class ServiceProcess:
         return int(self.process.returncode or 0), elapsed_s
 
 
+def read_json_lines(path: Path) -> list[dict[str, Any]]:
+    """A JSON-lines log the stub may still be writing: a last line cut short is left out."""
+    lines = path.read_text().splitlines()
+    records = [json.loads(line) for line in lines[:-1]]
+    if lines:
+        with contextlib.suppress(json.JSONDecodeError):
+            records.append(json.loads(lines[-1]))
+    return records
+
+
 @dataclass
 class StubFlight:
     """A running `flight`: the stub, the service, the pilot and the stub's two logs."""
@@ -187,12 +197,12 @@ class StubFlight:
 
     def setpoints(self, source_component: int = SERVICE_COMPONENT) -> list[dict[str, Any]]:
         """The setpoints that reached the vehicle from `source_component`, as logged."""
-        records = [json.loads(line) for line in self.setpoint_log.read_text().splitlines()]
+        records = read_json_lines(self.setpoint_log)
         return [r for r in records if r["source_component"] == source_component]
 
     def track(self) -> list[dict[str, Any]]:
         """The vehicle's true poses, as the stub logged them."""
-        return [json.loads(line) for line in self.track_log.read_text().splitlines()]
+        return read_json_lines(self.track_log)
 
     def pause_poses(self) -> None:
         self.stub.signal(signal.SIGUSR1)
