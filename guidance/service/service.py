@@ -312,12 +312,13 @@ class GuidanceService:
             self._on_pose_problem(problem)
 
     def _on_local_position(self, msg: MavMessage) -> None:
-        self._pose_rate.pose(self.clock())
+        arrived_s = self.clock()
+        self._pose_rate.pose(arrived_s)
         result = self._assembler.position(msg.time_boot_ms, msg.x, msg.y, msg.z)
         if isinstance(result, PoseRejected):
             self._on_pose_problem(result)
         else:
-            self._on_pose(result)
+            self._on_pose(result, arrived_s)
 
     def _on_ekf_status(self, msg: MavMessage) -> None:
         self.navigation.on_ekf_status(int(msg.flags))
@@ -386,10 +387,10 @@ class GuidanceService:
             self._request_streams()
         self.missions.download()
 
-    def _on_pose(self, sample: PoseSample) -> None:
+    def _on_pose(self, sample: PoseSample, arrived_s: float) -> None:
         self.counters.poses_used += 1
         self.last_pose = sample
-        self._last_pose_s = self.clock()
+        self._last_pose_s = arrived_s
         self._pose_ok = True
         self._arm_pose_timer()
         was_tracking = self.state is State.TRACKING

@@ -186,7 +186,7 @@ def rate_recoveries(
             recoveries.append(RateRecovery(reset_s, float("inf")))
             break
         recoveries.append(RateRecovery(reset_s, arrivals_s[j] - reset_s))
-        i = max(j, i) + 1
+        i = j + 1
     return recoveries
 
 
