@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import math
 import re
 import sys
 import time
@@ -123,10 +124,14 @@ async def test_the_page_follows_a_sitl_mission_as_it_flies(tmp_path: Path, brows
         )
         shown_points = track_points(browser)
         served = await asyncio.to_thread(fleet, url)  # read after: it may hold a few more
-        assert shown_points > 50
-        assert shown_points <= len(served["vehicles"]["sub1"]["track"]) <= shown_points + 10
+        track = served["vehicles"]["sub1"]["track"]
+        assert shown_points >= first + 20
+        assert shown_points <= len(track) <= shown_points + 10
         mission = served["vehicles"]["sub1"]["mission"]
         assert len(mission) >= 4  # the poly-line's waypoints, drawn on the map
+        # The track is the flight's: it ends at the last waypoint, where the mission is done
+        # (its number of points is the state samples of a 4x flight, about 60 when idle).
+        assert math.dist(track[-1], mission[-1]) < 0.5
         assert len(served["vehicles"]["sub1"]["commands"]) > 20
         plotted = await asyncio.to_thread(
             browser.execute_script,
