@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 
 import pytest
 from hypothesis import given, settings
@@ -217,6 +218,30 @@ def test_governor_never_runs_ahead_brakes_for_corners_and_waits_for_the_turn() -
     for _ in range(40):
         governor.step(100.0, 0.0, 0.05)
     assert governor.speed_m_s == pytest.approx(0.75)  # U + catch_up
+
+
+def _along_second_leg_after(options: ExtendedOptions, seconds: float) -> float:
+    """How far the governed point has gone along the trapezoid's second leg after `seconds`,
+    the vehicle on the point at every tick but never turning (heading 0: the first leg's)."""
+    controller = extended(options=options)
+    path = ReferencePath(TRAPEZOID, 0.5)
+    controller.start(path, Pose(1.0, 1.0, 0.0), 0.0)
+    pose = Pose(1.0, 1.0, 0.0)
+    for k in range(1, round(seconds / 0.05) + 1):
+        controller.step(pose, k * 0.05)
+        snapshot = controller.snapshot()
+        pose = Pose(snapshot["reference_x_m"], snapshot["reference_y_m"], 0.0)
+    vertex = TRAPEZOID[1]
+    return math.hypot(pose.x_m - vertex[0], pose.y_m - vertex[1]) if pose.y_m > 1.0 else 0.0
+
+
+def test_the_point_waits_for_the_hull_only_on_a_vehicle_that_cannot_sway() -> None:
+    # The timing rule passes the first vertex at 12 s; by 22 s it is 5 m along the second leg.
+    underactuated = _along_second_leg_after(DEFAULT_OPTIONS, 22.0)
+    fully_actuated = _along_second_leg_after(replace(DEFAULT_OPTIONS, fully_actuated=True), 22.0)
+    # Underactuated: it creeps at a tenth of U + catch-up (0.075 m/s), the hull never turned.
+    assert underactuated < 0.1 * 0.75 * 10.0 + 0.05
+    assert fully_actuated > 4.0  # moved along the leg whatever the heading
 
 
 def test_governor_without_a_yaw_rate_limit_follows_the_timing_rule() -> None:

@@ -16,8 +16,8 @@ that into bounded commands) and adds what a BlueROV2-class vehicle needs:
    gain `B1 / A1`), so the virtual trajectory never asks for more than the vehicle can do.
 2. Layer 1 smooths a governed point instead of the timing rule's (`guidance.control.governor`): it
    runs along the polyline, brakes for the corners the vehicle cannot turn at speed, waits
-   while the vehicle turns and then catches up, so the virtual trajectory does not cut
-   corners.
+   while an underactuated vehicle turns and then catches up, so the virtual trajectory does
+   not cut corners. A fully actuated vehicle's point does not wait for the hull (item 6).
 3. A current (and any steady velocity bias of the autopilot) is estimated from the ground
    track (`guidance.control.current_estimate.CurrentObserver`) and cancelled by a crab
    heading: eq 12 acts on `(e_x, e_y, psi_w - psi)` with the water speed `u_w` and `r_d + gamma'`
@@ -263,12 +263,7 @@ class ExtendedController(TrackingController):
         governor = self._governor
         if governor is None or not self.options.govern:
             return reference
-        leg_heading = governor.leg_heading_rad
-        speed = math.hypot(self._layer1[0].value, self._layer1[1].value)
-        needed = self._crab_for(leg_heading, 0.0, speed, 0.0).angle_rad
-        governor.step(
-            governor.arcs.arc_of(reference), wrap_angle(leg_heading + needed - pose.yaw_rad), dt_s
-        )
+        governor.step(governor.arcs.arc_of(reference), self._heading_error(pose), dt_s)
         x_m, y_m = governor.position()
         return (
             x_m,
@@ -278,6 +273,20 @@ class ExtendedController(TrackingController):
             governor.leg,
             reference[5],  # `reference_finished` keeps the timing rule's meaning
         )
+
+    def _heading_error(self, pose: Pose) -> float:
+        """What the governed point waits on (item 2): the hull's heading against the one the
+        current leg needs. An underactuated vehicle moves only where it points, so its point
+        waits while it turns. A fully actuated one is moved along the leg by the autopilot's
+        position controller whatever its heading: its point does not wait for the hull (0),
+        and the translation does not hang on how fast the autopilot turns the hull."""
+        governor = self._governor
+        if governor is None or self.options.fully_actuated:
+            return 0.0
+        leg_heading = governor.leg_heading_rad
+        speed = math.hypot(self._layer1[0].value, self._layer1[1].value)
+        needed = self._crab_for(leg_heading, 0.0, speed, 0.0).angle_rad
+        return wrap_angle(leg_heading + needed - pose.yaw_rad)
 
     def _crab_for(self, track: float, track_rate: float, speed: float, accel: float) -> Crab:
         o, observer = self.options, self.observer

@@ -7,14 +7,12 @@ Both target forms are flown and asserted: the shipped stopping targets and the m
 points with their velocity (`target_form = "velocity"`). The stub runs ArduSub's own
 jerk-limited shaping of the position target (`sitl.shaping`, 0.5 mm RMS from the point
 ArduSub logs) and its rule for a heading sent with a slew rate (a turn at the slew rate
-beyond 5 degrees). Measured on this machine (six tier runs of the stopping form, five of the
-velocity form): poly-line 0.032-0.051 m RMS apart (stopping; 0.068 m once, with four stub
-flights at once beside the real one) and 0.040-0.055 m (velocity); trapezoid 0.077-0.095 m
-(stopping) and 0.063-0.103 m (velocity). Two real flights of one mission are themselves
-0.031-0.035 m apart: the floor of this comparison. On
-the trapezoid's 135 degree corners the real vehicle gets into its turn sooner than the stub
-and the tracks part by up to 0.25 m there. `DIFFERENCE_RMS_MAX_M` holds those with a margin
-for the real vehicle's run-to-run spread.
+beyond 5 degrees). Measured on this machine in one tier run: poly-line 0.025 m RMS apart
+(stopping) and 0.038 m (velocity), trapezoid 0.034 m and 0.033 m; two real flights of the
+trapezoid are themselves 0.012-0.019 m apart, the floor of this comparison. The bound is
+0.05 m for each. Before the fully actuated form's governed point stopped waiting for the
+hull to turn, the trapezoid read 0.077-0.095 m: the stub turned the hull a little sooner at
+the 135 degree corners, its point went on sooner, and the tracks parted by up to 0.25 m.
 
 The real flights of the stopping form are those of `test_missions.py` when it ran first in
 the session; otherwise they are flown here. The stub flights run beside them, one form at
@@ -39,12 +37,8 @@ from harness import (
 
 from guidance.tools.ardusub_pilot import Pilot
 
-DIFFERENCE_RMS_MAX_M = {
-    ("polyline", "stopping"): 0.06,
-    ("polyline", "velocity"): 0.06,
-    ("trapezoid", "stopping"): 0.12,
-    ("trapezoid", "velocity"): 0.12,
-}
+DIFFERENCE_RMS_MAX_M = 0.05
+"""The largest time-aligned RMS distance between the stub's track and the real one."""
 SCENARIOS = (("polyline", 0.5), ("trapezoid", 0.5))
 VELOCITY_FORM = '[autopilot]\ntarget_form = "velocity"\n'
 FORMS = {"velocity": VELOCITY_FORM, "stopping": ""}
@@ -124,5 +118,4 @@ def test_the_stub_flies_the_default_as_the_real_autopilot_does(
         assert on_stub.done and on_real.done, (on_stub.line(), on_real.line())
         # The comparison covers the real mission (the stub's may end a little earlier).
         assert len(differences) >= 0.9 * len(scenario_track(on_real)[0])
-        bound_m = DIFFERENCE_RMS_MAX_M[scenario, form]
-        assert rms_m <= bound_m, (form, rms_m, on_stub.line(), on_real.line())
+        assert rms_m <= DIFFERENCE_RMS_MAX_M, (form, rms_m, on_stub.line(), on_real.line())
