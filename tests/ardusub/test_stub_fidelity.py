@@ -118,4 +118,5 @@ def test_the_stub_flies_the_default_as_the_real_autopilot_does(
         assert on_stub.done and on_real.done, (on_stub.line(), on_real.line())
         # The comparison covers the real mission (the stub's may end a little earlier).
         assert len(differences) >= 0.9 * len(scenario_track(on_real)[0])
-        assert rms_m <= DIFFERENCE_RMS_MAX_M, (scenario, form, rms_m, on_stub.line())
+        why = (scenario, form, rms_m, on_stub.line(), on_real.line())
+        assert rms_m <= DIFFERENCE_RMS_MAX_M, why
