@@ -75,7 +75,9 @@ def _register_without_tools(
 DAEMON_COMMAND = "run"
 """The daemon: it opens no TLS connection from Python (zenoh's TLS endpoints are its own, in
 Rust), so it runs without Python's `ssl` module, which asyncio would load for nothing: 4.5 MB
-of OpenSSL less in its memory, 15 ms less start-up (BENCHMARKS.md, section 4)."""
+of OpenSSL less in its memory, 15 ms less start-up. It also runs without `_hashlib`, OpenSSL's
+libcrypto behind `hashlib`, which pymavlink imports for MAVLink signing: `hashlib` then uses
+Python's own SHA-256, all that signing needs (BENCHMARKS.md, section 4)."""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -83,6 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     chosen = next((a for a in arguments if not a.startswith("-")), None)
     if chosen == DAEMON_COMMAND and "asyncio" not in sys.modules:
         sys.modules.setdefault("ssl", None)  # type: ignore[arg-type]  # asyncio runs without it
+        sys.modules.setdefault("_hashlib", None)  # type: ignore[arg-type]  # built-in SHA-256
     args = build_parser(chosen if chosen in COMMAND_MODULES else None).parse_args(arguments)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,

@@ -42,17 +42,21 @@ def test_a_tools_command_says_what_to_install() -> None:
     assert "Traceback" not in result.stderr
 
 
-def test_the_daemon_imports_no_tls_and_the_other_commands_still_can() -> None:
-    # `guidance run` keeps Python's ssl (OpenSSL, 4.5 MB) out of the daemon; asyncio runs
-    # without it. Any other command imports what it likes.
+def test_the_daemon_imports_no_openssl_and_the_other_commands_still_can() -> None:
+    # `guidance run` keeps Python's ssl and _hashlib (OpenSSL, 4.5 + 3.4 MB) out of the
+    # daemon; asyncio runs without the first, and hashlib's own SHA-256 (MAVLink signing)
+    # without the second. Any other command imports what it likes.
     probe = (
         "import sys, contextlib\n"
         "from guidance.cli import main\n"
         "with contextlib.suppress(SystemExit):\n"
         "    main(sys.argv[1:])\n"
-        "print('ssl loaded' if sys.modules.get('ssl') else 'no ssl')\n"
+        "import pymavlink.dialects.v20.ardupilotmega, hashlib\n"
+        "assert hashlib.sha256(b'abc').hexdigest().startswith('ba7816bf8f01cfea')\n"
+        "print('ssl' if sys.modules.get('ssl') else 'no ssl',\n"
+        "      '_hashlib' if sys.modules.get('_hashlib') else 'no _hashlib')\n"
     )
-    for command, expected in (("run", "no ssl"), ("watch", "ssl loaded")):
+    for command, expected in (("run", "no ssl no _hashlib"), ("watch", "ssl _hashlib")):
         result = subprocess.run(
             [sys.executable, "-c", probe, command, "--help"],
             capture_output=True,
