@@ -8,12 +8,13 @@ points with their velocity (`target_form = "velocity"`). The stub runs ArduSub's
 jerk-limited shaping of the position target (`sitl.shaping`, 0.5 mm RMS from the point
 ArduSub logs) and its rule for a heading sent with a slew rate (a turn at the slew rate
 beyond 5 degrees). Measured on this machine in two tier runs: poly-line 0.024-0.025 m RMS
-apart (stopping) and 0.036-0.038 m (velocity), trapezoid 0.034 m and 0.033 m; two real flights of the
-trapezoid are themselves 0.012-0.019 m apart (two pairs, each flown one after the other on
-one boot with this harness, outside the tier), the floor of this comparison. The bound is
-0.05 m for each. Before the fully actuated form's governed point stopped waiting for the
-hull to turn, the trapezoid read 0.077-0.095 m: the stub turned the hull a little sooner at
-the 135 degree corners, its point went on sooner, and the tracks parted by up to 0.25 m.
+apart (stopping) and 0.036-0.038 m (velocity), trapezoid 0.034 m and 0.033 m. Two real
+flights of the trapezoid are themselves 0.012-0.019 m apart (two pairs, each flown one
+after the other on one boot with this harness, outside the tier), the floor of this
+comparison. The bound is 0.05 m for each. Before the fully actuated form's governed point
+stopped waiting for the hull to turn, the trapezoid read 0.077-0.095 m: the stub turned the
+hull a little sooner at the 135 degree corners, its point went on sooner, and the tracks
+parted by up to 0.25 m.
 
 The real flights of the stopping form are those of `test_missions.py` when it ran first in
 the session; otherwise they are flown here. The stub flights run beside them, one form at
