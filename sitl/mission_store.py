@@ -6,31 +6,29 @@
   (the one place they are written down): frames collapse to the non-_INT numbers, only the
   parameters a command keeps survive, a NaN or infinite parameter, an unknown command, a
   frame it cannot store, a position out of range are refused with ArduSub's
-  MAV_MISSION_RESULT. The stub stores a subset of ArduSub's commands (`MODELLED_COMMANDS`).
+  MAV_MISSION_RESULT. The stub stores every command ArduSub stores, aircraft commands such as
+  NAV_TAKEOFF among them, though it flies none of them (it has no AUTO).
 
 Pure: no I/O.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 from guidance.link import MavMessage
 from guidance.link import mavlink_dialect as m
 from guidance.protocol.ardupilot_mission import (
-    COMMANDS,
-    CommandRule,
     ItemFields,
     StoredItem,
     has_location,
     jump_target_ok,
+    to_stored_item,
 )
-from guidance.protocol.ardupilot_mission import to_stored_item as ardupilot_to_stored_item
 from guidance.protocol.geodesy import GeoPoint, NedPoint
 from guidance.protocol.location import ardupilot_ned_to_geo
 
 __all__ = [
-    "MODELLED_COMMANDS",
     "ItemFields",
     "MissionItem",
     "MissionStore",
@@ -44,47 +42,6 @@ __all__ = [
 
 MissionItem = StoredItem
 """One stored mission item (`guidance.protocol.ardupilot_mission.StoredItem`)."""
-
-MODELLED_COMMANDS: Mapping[int, CommandRule] = {
-    command: COMMANDS[command]
-    for command in (
-        m.MAV_CMD_NAV_WAYPOINT,
-        m.MAV_CMD_NAV_LOITER_UNLIM,
-        m.MAV_CMD_NAV_LOITER_TURNS,
-        m.MAV_CMD_NAV_LOITER_TIME,
-        m.MAV_CMD_NAV_RETURN_TO_LAUNCH,
-        m.MAV_CMD_NAV_SPLINE_WAYPOINT,
-        m.MAV_CMD_NAV_GUIDED_ENABLE,
-        m.MAV_CMD_NAV_DELAY,
-        m.MAV_CMD_CONDITION_DELAY,
-        m.MAV_CMD_CONDITION_DISTANCE,
-        m.MAV_CMD_CONDITION_YAW,
-        m.MAV_CMD_DO_JUMP,
-        m.MAV_CMD_DO_CHANGE_SPEED,
-        m.MAV_CMD_DO_SET_HOME,
-        m.MAV_CMD_DO_SET_RELAY,
-        m.MAV_CMD_DO_SET_SERVO,
-        m.MAV_CMD_DO_SET_ROI_LOCATION,
-        m.MAV_CMD_DO_SET_ROI_NONE,
-        m.MAV_CMD_DO_SET_ROI,
-        m.MAV_CMD_DO_DIGICAM_CONTROL,
-        m.MAV_CMD_DO_MOUNT_CONTROL,
-        m.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
-        m.MAV_CMD_IMAGE_START_CAPTURE,
-        m.MAV_CMD_IMAGE_STOP_CAPTURE,
-        m.MAV_CMD_VIDEO_START_CAPTURE,
-        m.MAV_CMD_VIDEO_STOP_CAPTURE,
-    )
-}
-"""The commands the stub stores: those a sub flies or runs in AUTO, and the camera and mount
-commands of a ground station's survey. ArduSub stores more (`COMMANDS`: aircraft commands
-such as NAV_TAKEOFF among them); the stub refuses those with MAV_MISSION_UNSUPPORTED."""
-
-
-def to_stored_item(fields: ItemFields) -> MissionItem | int:
-    """ArduSub's conversion of a received item, for the commands the stub models; a
-    MAV_MISSION_RESULT if it refuses it."""
-    return ardupilot_to_stored_item(fields, MODELLED_COMMANDS)
 
 
 def home_item(home: GeoPoint) -> MissionItem:

@@ -100,6 +100,20 @@ def test_upload_then_download_with_ardupilot_conventions() -> None:
     assert h.store.count == 5
 
 
+def test_commands_a_sub_does_not_fly_are_stored_as_ardusub_stores_them() -> None:
+    # A real ArduSub accepts NAV_TAKEOFF and NAV_LAND in an uploaded mission (it stores every
+    # command AP_Mission knows), and so does the stub; the service then flies only the
+    # NAV_WAYPOINTs and says what it does not fly.
+    h = Harness()
+    takeoff = item_int(2, command=m.MAV_CMD_NAV_TAKEOFF, p1=5.0, p2=3.0, p4=float("nan"))
+    land = item_int(3, command=m.MAV_CMD_NAV_LAND, p1=2.0)
+    replies = h.upload([item_int(0), item_int(1), takeoff, land])
+    assert ack_type(replies) == m.MAV_MISSION_ACCEPTED
+    items = h.download()
+    assert [i.command for i in items[1:]] == [16, m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_LAND]
+    assert (items[2].param1, items[2].param2, items[2].x) == (5.0, 0.0, LAT + 2)  # p1 kept
+
+
 def test_the_vehicle_requests_items_with_mission_request_unless_told_otherwise() -> None:
     legacy = Harness()
     (first,) = legacy.send(m.MAVLink_mission_count_message(1, 1, 2, 0))
@@ -131,7 +145,7 @@ def test_legacy_float_items_upload_and_download() -> None:
         (item_int(2, y=-1_800_000_001), m.MAV_MISSION_INVALID_PARAM6_Y),
         (item_int(2, z=float("nan")), m.MAV_MISSION_INVALID_PARAM7),
         (item_int(2, p1=float("inf")), m.MAV_MISSION_INVALID_PARAM1),
-        (item_int(2, command=22), m.MAV_MISSION_UNSUPPORTED),  # NAV_TAKEOFF: not for a sub
+        (item_int(2, command=530), m.MAV_MISSION_UNSUPPORTED),  # SET_CAMERA_MODE: as ArduSub
         (item_int(2, command=177, p1=9.0), m.MAV_MISSION_ERROR),  # DO_JUMP past the end
     ],
 )

@@ -80,7 +80,7 @@ def test_plan_file_with_qgc_nulls(tmp_path: Path) -> None:
         (plan([simple(16, 3, [0, 0, 0, 0, 95.0, 149.0, 0])]), "items[0]", "INVALID_PARAM5_X"),
         (plan([simple(16, 1, [0, 0, 0, 0, -35.0, 149.0, 0])]), "items[0]", "UNSUPPORTED_FRAME"),
         (
-            plan([simple(22, 3, [0, 0, 0, 0, -35.0, 149.0, 0])]),
+            plan([simple(530, 2, [0, 1, 0, 0, 0, 0, 0])]),
             "items[0]",
             "MAV_MISSION_UNSUPPORTED",
         ),

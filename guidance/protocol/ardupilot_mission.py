@@ -227,16 +227,14 @@ def _nan_allowed(command: int) -> tuple[int, ...]:
     return rule.nan_params if rule is not None else ()
 
 
-def to_stored_item(
-    fields: ItemFields, commands: Mapping[int, CommandRule] = COMMANDS
-) -> StoredItem | int:
+def to_stored_item(fields: ItemFields) -> StoredItem | int:
     """ArduSub's conversion of a received item, or the MAV_MISSION_RESULT it refuses it
-    with. `commands` narrows the commands accepted (the stub models a subset)."""
+    with."""
     nan_ok = _nan_allowed(fields.command)
     for index, value in enumerate(fields.params, start=1):
         if math.isinf(value) or (math.isnan(value) and index not in nan_ok):
             return int(_INVALID_PARAM[index])
-    rule = commands.get(fields.command)
+    rule = COMMANDS.get(fields.command)
     if rule is None:
         return int(m.MAV_MISSION_UNSUPPORTED)
     kept = [0.0, 0.0, 0.0, 0.0]

@@ -33,8 +33,6 @@ from typing import Any
 
 from guidance.link import mavlink_dialect as m
 from guidance.protocol.ardupilot_mission import (
-    COMMANDS,
-    CommandRule,
     ItemFields,
     StoredItem,
     has_location,
@@ -100,13 +98,11 @@ class MissionFile:
     items: tuple[MissionItem, ...]
     notes: tuple[str, ...] = ()
 
-    def stored_items(
-        self, commands: Mapping[int, CommandRule] = COMMANDS
-    ) -> tuple[StoredItem, ...]:
+    def stored_items(self) -> tuple[StoredItem, ...]:
         """The items as ArduSub stores them (they were checked when read)."""
         stored = []
         for item in self.items:
-            converted = to_stored_item(ItemFields.from_mission_item(item), commands)
+            converted = to_stored_item(ItemFields.from_mission_item(item))
             assert isinstance(converted, StoredItem), "checked when read"
             stored.append(converted)
         return tuple(stored)
@@ -147,7 +143,6 @@ def _checked(
     where: str,
     seq: int,
     fields: tuple[int, int, Sequence[float], int],
-    commands: Mapping[int, CommandRule],
 ) -> MissionItem:
     """The item at `seq`, or MissionFileError with ArduSub's refusal and the reason."""
     command, frame, values, auto = fields
@@ -156,7 +151,7 @@ def _checked(
     )
     if isinstance(converted, ItemFields):
         item_fields = converted
-        result = to_stored_item(converted, commands)
+        result = to_stored_item(converted)
     else:
         params = (values[0], values[1], values[2], values[3])
         item_fields = ItemFields(command, frame, params, 0, 0, values[6], auto)
@@ -187,9 +182,7 @@ def _check_jumps(file: str, items: Sequence[MissionItem], places: Sequence[str])
 # -- .plan ------------------------------------------------------------------------------
 
 
-def parse_plan(
-    text: str, file: str = "<plan>", commands: Mapping[int, CommandRule] = COMMANDS
-) -> MissionFile:
+def parse_plan(text: str, file: str = "<plan>") -> MissionFile:
     """A QGroundControl `.plan` document."""
     try:
         document = json.loads(text)
@@ -203,10 +196,7 @@ def parse_plan(
     raw_items: list[Any] = mission["items"]
     places = [f"mission.items[{i}] (item {i + 1})" for i in range(len(raw_items))]
     jump_ids = _jump_ids(raw_items)
-    items = [
-        _plan_item(file, places[i], i + 1, raw, jump_ids, commands)
-        for i, raw in enumerate(raw_items)
-    ]
+    items = [_plan_item(file, places[i], i + 1, raw, jump_ids) for i, raw in enumerate(raw_items)]
     _check_jumps(file, items, places)
     return MissionFile(_planned_home(file, mission), tuple(items), _plan_notes(document))
 
@@ -250,7 +240,6 @@ def _plan_item(
     seq: int,
     raw: Any,
     jump_ids: Mapping[int, int],
-    commands: Mapping[int, CommandRule],
 ) -> MissionItem:
     if not isinstance(raw, dict):
         raise MissionFileError(file, where, "expected an object")
@@ -283,7 +272,7 @@ def _plan_item(
                 file, where, f"DO_JUMP to {target:g} (a doJumpId): no item of the plan has it"
             )
         values[0] = float(jump_ids[int(target)])
-    return _checked(file, where, seq, (command, frame, values, auto), commands)
+    return _checked(file, where, seq, (command, frame, values, auto))
 
 
 def _check_altitude_mode(
@@ -386,9 +375,7 @@ def _plan_item_json(item: MissionItem) -> dict[str, Any]:
 # -- .waypoints -------------------------------------------------------------------------
 
 
-def parse_waypoints(
-    text: str, file: str = "<waypoints>", commands: Mapping[int, CommandRule] = COMMANDS
-) -> MissionFile:
+def parse_waypoints(text: str, file: str = "<waypoints>") -> MissionFile:
     """A QGC WPL 110 `.waypoints` document (as Mission Planner, MAVProxy and QGroundControl
     write it)."""
     lines = text.splitlines()
@@ -417,7 +404,7 @@ def parse_waypoints(
         if index == 0:
             home = GeoPoint(values[4], values[5], values[6])
             continue
-        items.append(_checked(file, where, index, (command, frame, values, auto), commands))
+        items.append(_checked(file, where, index, (command, frame, values, auto)))
         places.append(where)
     if home is None:
         raise MissionFileError(file, "line 2", "missing the home line (index 0)")
@@ -468,13 +455,11 @@ def check_file_name(file: str) -> None:
     _kind(file)
 
 
-def parse_mission(
-    text: str, file: str, commands: Mapping[int, CommandRule] = COMMANDS
-) -> MissionFile:
+def parse_mission(text: str, file: str) -> MissionFile:
     """A `.plan` or `.waypoints` document, chosen by the file name's suffix."""
     if _kind(file) == "plan":
-        return parse_plan(text, file, commands)
-    return parse_waypoints(text, file, commands)
+        return parse_plan(text, file)
+    return parse_waypoints(text, file)
 
 
 def format_mission(mission: MissionFile, file: str) -> str:
@@ -483,7 +468,7 @@ def format_mission(mission: MissionFile, file: str) -> str:
 
 
 def read_mission_file(
-    path: str | Path, commands: Mapping[int, CommandRule] = COMMANDS
+    path: str | Path,
 ) -> MissionFile:
     """Read and check a `.plan` or `.waypoints` file."""
     file = str(path)
@@ -494,4 +479,4 @@ def read_mission_file(
         raise MissionFileError(file, "", f"cannot read: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
         raise MissionFileError(file, "", f"not text: {exc}") from None
-    return parse_mission(text, file, commands)
+    return parse_mission(text, file)
