@@ -64,16 +64,11 @@ class Flight:
         self._finished_since_t_s: float | None = None
         self._recent: deque[tuple[float, float, float]] = deque()
 
-    def load(self, mission: Mission) -> None:
-        """Fly `mission` from its first waypoint."""
+    def load(self, mission: Mission | None) -> None:
+        """Fly `mission` from its first waypoint; None: nothing to fly (the autopilot's
+        mission was cleared)."""
         self.mission = mission
         self._progress = 0
-        self.complete = False
-        self.hold_point = None
-
-    def unload(self) -> None:
-        """Nothing to fly (the autopilot's mission was cleared)."""
-        self.mission = None
         self.complete = False
         self.hold_point = None
 

@@ -481,7 +481,7 @@ class GuidanceService:
         self._update_state()
 
     def _on_mission_cleared(self) -> None:
-        self.flight.unload()
+        self.flight.load(None)
         self._update_state()
 
     # ------------------------------------------------------------------ state machine
