@@ -14,6 +14,9 @@ $(STAMP): pyproject.toml Makefile
 	# MAVProxy, for the tests that put it between the autopilot and the service, without its
 	# GUI dependencies (OpenCV, VTK: 800 MB): headless it needs pymavlink and pyserial only.
 	$(BIN)/python -m pip install --quiet --no-deps 'mavproxy==1.8.75' 'pyserial>=3.5,<4'
+	# The project's bytecode, as a regular install has it (the generated MAVLink dialect is
+	# 500 kB of source: compiled at every import where PYTHONDONTWRITEBYTECODE is set).
+	$(BIN)/python -m compileall -q guidance sitl
 	touch $(STAMP)
 
 demo: $(STAMP)
