@@ -318,11 +318,15 @@ async def flown_service(
     grid_phase_s: float = 0.0,
     waypoints: list[tuple[float, float]] | None = None,
     daemon_only: bool = False,
+    subscriber_first: bool = False,
 ) -> AsyncIterator[FlownService]:
     """`python -m guidance run` against a `BenchAutopilot` (flying `waypoints`, by default
     an 80-waypoint survey); with `telemetry`, the service publishes on a free loopback port
-    and a subscriber process counts what arrives; with `daemon_only`, the packages of the
-    tools extra cannot be imported, as on a daemon-only install."""
+    and a subscriber process counts what arrives (started before the service with
+    `subscriber_first`, as a subscriber that is already running: it connects on zenoh's next
+    retry, and its own start-up does not share the cores with the service's); with
+    `daemon_only`, the packages of the tools extra cannot be imported, as on a daemon-only
+    install."""
     autopilot, port = await BenchAutopilot.listen(
         attitude_lead_s=attitude_lead_s, grid_origin_s=grid_origin_s, grid_phase_s=grid_phase_s,
         waypoints=waypoints,
@@ -334,10 +338,13 @@ async def flown_service(
         config = Path(tmp) / "guidance.toml"
         config.write_text(service_toml(port, pose_rate_hz, endpoint))
         try:
+            if endpoint is not None and subscriber_first:
+                sink = await Child.start(str(BENCH_DIR / "telemetry_sink.py"), endpoint)
+                await sink.wait_line("sink: ready")
             started_ns = now_ns()
             launcher = ("-c", DAEMON_ONLY_SCRIPT) if daemon_only else ("-m", "guidance")
             service = await Child.start(*launcher, "run", "--config", str(config))
-            if endpoint is not None:
+            if endpoint is not None and sink is None:
                 sink = await Child.start(str(BENCH_DIR / "telemetry_sink.py"), endpoint)
                 await sink.wait_line("sink: ready")
             yield FlownService(autopilot, service, sink, started_ns)

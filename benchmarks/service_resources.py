@@ -9,7 +9,9 @@
   there: from the launch to the first datagram of the service (interpreter, imports,
   configuration, link), from the autopilot's first HEARTBEAT to the first setpoint (lock
   on, stream and origin requests, an 81-item mission download, first pose), and the two
-  together. The package's bytecode is compiled first, as pip does when it installs (this
+  together; with the telemetry subscriber already running (as one on the vehicle or ashore
+  is), and launched beside the service (its own start-up then shares the two cores with the
+  service's). The package's bytecode is compiled first, as pip does when it installs (this
   machine's PYTHONDONTWRITEBYTECODE=1 would otherwise have every launch compile the
   sources), and the slowest imports of `guidance run` are listed (`python -X importtime`).
 
@@ -21,12 +23,24 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import socket
 import subprocess
 import sys
 from dataclasses import dataclass
 
 from bench_autopilot import flown_service, tracking
-from benchlib import ROOT, CpuMeter, Spread, load_line, memory_mb, options
+from benchlib import (
+    BENCH_DIR,
+    LOOPBACK,
+    ROOT,
+    Child,
+    CpuMeter,
+    Spread,
+    load_line,
+    memory_mb,
+    options,
+)
+from probes import now_ns
 
 RATE_HZ = 50.0
 IMPORTS_LISTED = 12
@@ -108,10 +122,12 @@ def slowest_imports(count: int) -> list[tuple[float, str]]:
     return [(total, "(all imports)"), *top]
 
 
-async def start_up() -> tuple[float, float, float]:
+async def start_up(subscriber_first: bool) -> tuple[float, float, float]:
     """Seconds: launch -> first datagram, autopilot heartbeat -> first setpoint, launch ->
-    first setpoint."""
-    async with flown_service(pose_rate_hz=RATE_HZ, telemetry=True) as flown:
+    first setpoint; the telemetry subscriber already running, or launched with the service."""
+    async with flown_service(
+        pose_rate_hz=RATE_HZ, telemetry=True, subscriber_first=subscriber_first
+    ) as flown:
         await tracking(flown)
         autopilot = flown.autopilot
         assert autopilot.first_heard_ns is not None and autopilot.first_heartbeat_ns is not None
@@ -121,6 +137,21 @@ async def start_up() -> tuple[float, float, float]:
             (autopilot.first_setpoint_ns - autopilot.first_heartbeat_ns) / 1e9,
             (autopilot.first_setpoint_ns - flown.started_ns) / 1e9,
         )
+
+
+async def start_up_floor() -> float:
+    """Seconds from the launch of `startup_floor.py` to its datagram's arrival."""
+    loop = asyncio.get_running_loop()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind((LOOPBACK, 0))
+        sock.setblocking(False)
+        started_ns = now_ns()
+        floor = await Child.start(str(BENCH_DIR / "startup_floor.py"), str(sock.getsockname()[1]))
+        try:
+            await asyncio.wait_for(loop.sock_recv(sock, 64), 30.0)
+            return (now_ns() - started_ns) / 1e9
+        finally:
+            await floor.stop()
 
 
 async def main() -> None:
@@ -136,16 +167,26 @@ async def main() -> None:
         )
     print(f"  (the subscriber process: {received.removeprefix('sink: ')} telemetry samples)")
     subprocess.run([sys.executable, "-m", "compileall", "-q", "guidance"], check=True, cwd=ROOT)
-    times = [await start_up() for _ in range(launches)]
-    print(f"service start-up, {launches} launches, telemetry on, autopilot present:")
-    for index, label in enumerate(
-        (
-            "launch -> first datagram",
-            "autopilot HEARTBEAT -> first setpoint",
-            "launch -> first setpoint",
+    for subscriber_first, subscriber in ((True, "already running"), (False, "launched beside")):
+        times = [await start_up(subscriber_first) for _ in range(launches)]
+        print(
+            f"service start-up, {launches} launches, telemetry on, autopilot present, "
+            f"the subscriber {subscriber}:"
         )
-    ):
-        print(f"  {label:40s} {Spread.of([t[index] * 1000 for t in times]).text('ms', 0, 5)}")
+        for index, label in enumerate(
+            (
+                "launch -> first datagram",
+                "autopilot HEARTBEAT -> first setpoint",
+                "launch -> first setpoint",
+            )
+        ):
+            spread = Spread.of([t[index] * 1000 for t in times])
+            print(f"  {label:40s} {spread.text('ms', 0, 5)}")
+    floor = Spread.of([await start_up_floor() * 1000 for _ in range(launches)])
+    print(
+        "  the floor: the standard library the daemon imports, to its first datagram "
+        f"(startup_floor.py) {floor.text('ms', 0, 5)}"
+    )
     print("slowest imports of `guidance run` (cumulative, python -X importtime):")
     for milliseconds, name in slowest_imports(IMPORTS_LISTED):
         print(f"  {milliseconds:6.1f} ms  {name}")
