@@ -5,10 +5,14 @@
                                              # pack one SET_POSITION_TARGET_LOCAL_NED (pymavlink)
     python benchmarks/echo_peer.py asyncio   # the same in an asyncio datagram protocol
     python benchmarks/echo_peer.py link      # the same through guidance.link (queue, Link.recv)
+    python benchmarks/echo_peer.py controller  # the same, and the shipped controller's step
+                                               # on each pose gives the setpoint's command
 
 Each binds a free loopback UDP port, prints `echo: ready PORT`, and answers until SIGTERM.
 The setpoint is built with `guidance.protocol.setpoints.surge_yaw_rate_setpoint`, as the
-service does.
+service does. `controller` is the least a service that flies the paper's controller on every
+pose has to do: the link echo and one step of the shipped default controller (`extended`,
+the embedded defaults' gains and limits) along a straight 10 km leg.
 """
 
 from __future__ import annotations
@@ -16,15 +20,19 @@ from __future__ import annotations
 import asyncio
 import socket
 import sys
+import time
 from typing import Any, cast
 
-from guidance.control.values import Command
+from guidance.config.settings import load_config
+from guidance.control.factory import make_controller
+from guidance.control.path import ReferencePath
+from guidance.control.values import Command, Pose
 from guidance.link import MavMessage, open_link
 from guidance.link import mavlink_dialect as m
 from guidance.protocol import setpoints
 
 LOOPBACK = "127.0.0.1"
-KINDS = ("udp", "mavlink", "asyncio", "link")
+KINDS = ("udp", "mavlink", "asyncio", "link", "controller")
 
 
 def setpoint_for(pose: MavMessage) -> MavMessage:
@@ -92,6 +100,26 @@ async def link_echo() -> None:
             link.send(setpoint_for(msg))
 
 
+async def controller_echo() -> None:
+    config = load_config(None)
+    controller = make_controller(
+        config.controller.name, config.controller.gains, config.limits, config.controller.extended
+    )
+    link = await open_link(f"udpin:{LOOPBACK}:0", 1, 191)
+    print(f"echo: ready {link.transport.local_address[1]}", flush=True)  # type: ignore[attr-defined]
+    started = False
+    while True:
+        msg = await link.recv()
+        if msg.get_msgId() == m.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            pose, t_s = Pose(msg.x, msg.y, 0.0), time.monotonic()
+            if not started:
+                path = ReferencePath([(msg.x, msg.y), (msg.x + 10_000.0, msg.y)], 0.5)
+                controller.start(path, pose, t_s)
+                started = True
+            command = controller.step(pose, t_s)
+            link.send(setpoints.surge_yaw_rate_setpoint(msg.time_boot_ms, (1, 1), command))
+
+
 def main() -> None:
     kind = sys.argv[1] if len(sys.argv) == 2 else ""
     if kind not in KINDS:
@@ -101,7 +129,8 @@ def main() -> None:
     elif kind == "mavlink":
         mavlink_echo()
     else:
-        asyncio.run(asyncio_echo() if kind == "asyncio" else link_echo())
+        peers = {"asyncio": asyncio_echo, "link": link_echo, "controller": controller_echo}
+        asyncio.run(peers[kind]())
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@ back, for the service as a separate process (`python -m guidance run`, against
 `bench_autopilot.BenchAutopilot`), and for echo processes that show the floors under it
 (`echo_peer.py`): a bare UDP echo (the machine), pymavlink parsing one message and packing
 one (the library), the same inside asyncio and through `guidance.link` (the layers the
-service is built on).
+service is built on), and through `guidance.link` with one step of the shipped controller on
+each pose (the least a service that flies it has to do).
 
 Every peer is probed at 50 Hz for the same seconds, each at its own phase of one shared
 grid, so a load from elsewhere on the machine falls on all of them alike and no two probes
@@ -54,6 +55,7 @@ FLOORS = (
     ("mavlink", "pymavlink parse 1 + pack 1, blocking socket (library floor)"),
     ("asyncio", "pymavlink parse + pack in an asyncio datagram protocol"),
     ("link", "pymavlink parse + pack through guidance.link (Link.recv)"),
+    ("controller", "the same and one step of the shipped controller"),
 )
 
 

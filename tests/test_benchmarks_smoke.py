@@ -57,7 +57,8 @@ def test_pose_latency_answers_every_peer_at_cadence_and_back_to_back() -> None:
     cadence, warm = output.split("back to back (warm)")
     cadence, sizes = cadence.split("the same, the service on missions")
     sizes = sizes.split("\n", 1)[1]  # the rows, without the rest of the title
-    for label in ("bare UDP echo", "pymavlink parse 1 + pack 1", "through guidance.link"):
+    floors = ("bare UDP echo", "pymavlink parse 1 + pack 1", "through guidance.link", "controller")
+    for label in floors:
         assert figures(cadence, label)[0] >= 25  # 50 Hz for 1 s, most of them answered
         assert figures(warm, label)[0] >= 25  # back to back: many more in 0.3 s
     services = figures(cadence, "service, telemetry")
@@ -67,7 +68,7 @@ def test_pose_latency_answers_every_peer_at_cadence_and_back_to_back() -> None:
     assert len(figures(warm, "service, telemetry")) == 2
     assert "x machine" in output and "x library" in output
     per_pose = re.findall(rf" ({NUMBER})/({NUMBER}) *us", cadence + sizes)
-    assert len(per_pose) == 15 and all(float(a) <= float(b) for a, b in per_pose)  # median, max
+    assert len(per_pose) == 17 and all(float(a) <= float(b) for a, b in per_pose)  # median, max
 
 
 def test_loop_timing_covers_both_rates_idle_and_loaded() -> None:
