@@ -34,7 +34,6 @@ from guidance.protocol.mission import Mission
 from guidance.protocol.navigation import NavigationHealth
 from guidance.protocol.pose import PoseAssembler, PoseProblem, PoseRejected, PoseSample
 from guidance.service.connection import REQUEST_RETRY_S, STREAM_STALE_S, AutopilotConnection
-from guidance.service.deadline import Deadline
 from guidance.service.engagement import ENGAGED_STATES, Inputs, State, next_state
 from guidance.service.flight import Flight
 from guidance.service.hang_switch import HangSwitch
@@ -131,7 +130,7 @@ class GuidanceService:
         self._pose_rate = PoseRateWatch(config.autopilot.pose_rate_hz)
         self._pose_rate_said: set[bool] = set()  # ShortRate.stubborn values logged
         self._pose_ok = False
-        self._pose_deadline = Deadline(lambda: self._guarded("pose timeout", self._pose_timeout))
+        self._pose_timer: asyncio.TimerHandle | None = None
         self.navigation = NavigationHealth()
         self._navigation_problem: str | None = None
 
@@ -393,7 +392,7 @@ class GuidanceService:
         self.last_pose = sample
         self._last_pose_s = arrived_s
         self._pose_ok = True
-        self._pose_deadline.push(self.config.loop.pose_timeout_s)
+        self._arm_pose_timer()
         was_tracking = self.state is State.TRACKING
         self._update_state()  # entering TRACKING sends the initial command itself
         if was_tracking and self.state is State.TRACKING:
@@ -572,12 +571,26 @@ class GuidanceService:
         elif self.state is State.DONE:
             self.stream.hold(self.flight.hold_point, self.last_pose)
 
+    def _arm_pose_timer(self) -> None:
+        if self._pose_timer is not None:
+            self._pose_timer.cancel()
+        loop = asyncio.get_running_loop()
+        self._pose_timer = loop.call_at(
+            loop.time() + self.config.loop.pose_timeout_s,
+            self._guarded,
+            "pose timeout",
+            self._pose_timeout,
+        )
+
     def _pose_timeout(self) -> None:
+        self._pose_timer = None
         self._pose_fault(f"no pose for {self.config.loop.pose_timeout_s:.2f} s")
 
     def _cancel_timers(self) -> None:
         self.stream.cancel()
-        self._pose_deadline.cancel()
+        if self._pose_timer is not None:
+            self._pose_timer.cancel()
+            self._pose_timer = None
 
     # ------------------------------------------------------------------ periodic work
 

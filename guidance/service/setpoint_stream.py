@@ -11,6 +11,7 @@ whole degrees per second when `whole_degree_yaw_rate` (docs/design.md sections 4
 
 from __future__ import annotations
 
+import asyncio
 import math
 from collections.abc import Callable
 from dataclasses import replace
@@ -22,7 +23,6 @@ from guidance.protocol import setpoints
 from guidance.protocol.geodesy import NedPoint
 from guidance.protocol.pose import PoseSample
 from guidance.protocol.yaw_rate_quantizer import YawRateQuantizer
-from guidance.service.deadline import Deadline
 from guidance.service.reports import Counters, Reporter
 
 RESEND_FRACTION = 0.9
@@ -61,6 +61,8 @@ class SetpointStream:
         self._send = send
         self._target = target
         self._time_boot_ms = time_boot_ms
+        self._on_due = on_due
+        self._guarded = guarded
         # ArduSub flies yaw rates in whole deg/s: carry the truncated remainder forward.
         self._quantizer = (
             YawRateQuantizer(1.0 / config.autopilot.pose_rate_hz, config.limits.yaw_rate_max_rad_s)
@@ -68,7 +70,7 @@ class SetpointStream:
             else None
         )
         self.last_command = ZERO_COMMAND
-        self._resend = Deadline(lambda: guarded("resend", on_due))
+        self._resend_timer: asyncio.TimerHandle | None = None
 
     def restart(self) -> None:
         """Tracking starts again: nothing carried over from an earlier flight."""
@@ -176,11 +178,23 @@ class SetpointStream:
         self._sent("hold", ZERO_COMMAND, setpoints.TYPE_MASK_HOLD, pose)
 
     def _sent(self, reason: str, command: Command, type_mask: int, pose: PoseSample | None) -> None:
-        self._resend.push(
+        self._arm_resend_timer(
             RESEND_FRACTION * self._period_s if reason == "resend" else self._first_resend_s
         )
         self._reporter.setpoint(pose.t_s if pose else None, command, type_mask, reason)
 
+    def _arm_resend_timer(self, delay_s: float) -> None:
+        if self._resend_timer is not None:
+            self._resend_timer.cancel()
+        loop = asyncio.get_running_loop()
+        self._resend_timer = loop.call_at(loop.time() + delay_s, self._guarded, "resend", self._due)
+
+    def _due(self) -> None:
+        self._resend_timer = None
+        self._on_due()
+
     def cancel(self) -> None:
         """No more re-sends (until the next command)."""
-        self._resend.cancel()
+        if self._resend_timer is not None:
+            self._resend_timer.cancel()
+            self._resend_timer = None
