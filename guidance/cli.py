@@ -6,8 +6,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
+from typing import Any, cast
 
 # Subcommand modules, in the order `guidance --help` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -34,15 +36,39 @@ DAEMON_ONLY_SCRIPT = (
 it, the tools extra unimportable (for the tests and benchmarks of such an install)."""
 
 
+def terminal_width() -> int:
+    """The width help is wrapped to, as `shutil.get_terminal_size` finds it: $COLUMNS, else
+    the terminal's, else 80."""
+    try:
+        return int(os.environ["COLUMNS"])
+    except (KeyError, ValueError):
+        pass
+    try:
+        return os.get_terminal_size(sys.__stdout__.fileno()).columns  # type: ignore[union-attr]
+    except (AttributeError, ValueError, OSError):
+        return 80
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse's parser with its help wrapped to `terminal_width()`: argparse would import
+    `shutil` for the width, and with it bz2, lzma and zlib, 0.6 MB of the daemon's memory."""
+
+    def _get_formatter(self) -> argparse.HelpFormatter:
+        formatter: Any = self.formatter_class  # typeshed's protocol has no width
+        return cast(argparse.HelpFormatter, formatter(prog=self.prog, width=terminal_width() - 2))
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser with every subcommand, or with `only` that one (so `guidance run` does not
     import the plotting and reproduction code: faster start-up on a small vehicle computer)."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="guidance",
         description="Bio-inspired sliding-mode trajectory tracking for ArduSub vehicles.",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
-    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser] = cast(
+        Any, parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    )  # parsers of this class, as the parent (argparse's default)
     for name in COMMAND_MODULES:
         if only is None or name == only:
             try:

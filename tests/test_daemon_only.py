@@ -3,8 +3,11 @@ daemon and its telemetry commands; the tools' commands say what to install."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+
+import pytest
 
 from guidance.cli import DAEMON_ONLY_SCRIPT  # the tools extra made unimportable
 
@@ -51,12 +54,15 @@ def test_the_daemon_imports_no_openssl_and_the_other_commands_still_can() -> Non
         "from guidance.cli import main\n"
         "with contextlib.suppress(SystemExit):\n"
         "    main(sys.argv[1:])\n"
+        "shutil = 'shutil' if 'shutil' in sys.modules else 'no shutil'\n"
         "import pymavlink.dialects.v20.ardupilotmega, hashlib\n"
         "assert hashlib.sha256(b'abc').hexdigest().startswith('ba7816bf8f01cfea')\n"
-        "print('ssl' if sys.modules.get('ssl') else 'no ssl',\n"
+        "print(shutil, 'ssl' if sys.modules.get('ssl') else 'no ssl',\n"
         "      '_hashlib' if sys.modules.get('_hashlib') else 'no _hashlib')\n"
     )
-    for command, expected in (("run", "no ssl no _hashlib"), ("watch", "ssl _hashlib")):
+    # argparse would import shutil (and bz2, lzma) for the terminal's width: the command
+    # line finds the width itself
+    for command, expected in (("run", "no shutil no ssl no _hashlib"), ("watch", " ssl _hashlib")):
         result = subprocess.run(
             [sys.executable, "-c", probe, command, "--help"],
             capture_output=True,
@@ -66,3 +72,17 @@ def test_the_daemon_imports_no_openssl_and_the_other_commands_still_can() -> Non
         )
         assert result.returncode == 0, result.stderr
         assert result.stdout.strip().endswith(expected), (command, result.stdout[-200:])
+
+
+@pytest.mark.parametrize("columns", [50, 120])
+def test_help_is_wrapped_to_the_terminal_width(columns: int) -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "guidance", "run", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+        env={**os.environ, "COLUMNS": str(columns)},
+    )
+    widest = max(len(line) for line in result.stdout.splitlines())
+    assert columns - 20 < widest <= columns - 2, result.stdout
