@@ -6,9 +6,9 @@ the messages the project speaks.
 classes and the named constants of their enums (`mavlink_dialect.MAV_FRAME_LOCAL_NED`). Every
 other message of ArduPilot's dialect (`other_messages.tsv`) is known to the parser too: it is
 checked like the rest (CRC, signature) and arrives as a message of its own name whose fields
-are not decoded. A message of an id no ArduPilot dialect
-defines is still `UNKNOWN_<id>`. The full `ardupilotmega` module would cost a daemon 7.5 MB
-and 35 ms of its start-up for messages it never reads (BENCHMARKS.md, section 4).
+are not decoded. A message of an id no ArduPilot dialect defines is still `UNKNOWN_<id>`.
+The full `ardupilotmega` module would cost a daemon 7.5 MB and 33-41 ms of its start-up for
+messages it never reads (BENCHMARKS.md, section 4).
 """
 
 from __future__ import annotations
