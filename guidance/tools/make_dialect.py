@@ -32,9 +32,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega
 
-LINK_PACKAGE = Path(__file__).resolve().parents[1] / "link"
-GENERATED_MODULE = LINK_PACKAGE / "dialect_generated.py"
-OTHER_MESSAGES_TABLE = LINK_PACKAGE / "other_messages.tsv"
+from guidance.link.dialect import OTHER_MESSAGES_TABLE
+
+GENERATED_MODULE = OTHER_MESSAGES_TABLE.with_name("dialect_generated.py")
 DIALECT_NAME = "ardusub_guidance"
 """The generated module's `DIALECT`, and the name of the XML it is generated from."""
 
