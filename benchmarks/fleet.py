@@ -79,7 +79,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
 from soak import SetpointTail, wait_for_line, write_files
 
-from guidance.telemetry.publisher import message_key
+from guidance.telemetry.keys import message_key
 from guidance.telemetry.session import close_session, open_session
 from guidance.telemetry.subscriber import split_key
 from guidance.tools.figures import DPI

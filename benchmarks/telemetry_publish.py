@@ -17,7 +17,8 @@ import time
 from collections.abc import Callable
 
 from guidance.telemetry import schema as telemetry_schema
-from guidance.telemetry.publisher import Telemetry, TelemetryConfig
+from guidance.telemetry.config import TelemetryConfig
+from guidance.telemetry.publisher import Telemetry
 from guidance.telemetry.schema import FieldType
 from guidance.telemetry.session import close_session, open_session
 

@@ -19,7 +19,8 @@ import time
 
 from guidance.control.kinematics import propagate, wrap_angle
 from guidance.control.values import Pose
-from guidance.telemetry.publisher import Telemetry, TelemetryConfig
+from guidance.telemetry.config import TelemetryConfig
+from guidance.telemetry.publisher import Telemetry
 
 WAYPOINTS_M = ((0.0, 0.0), (3.0, 0.0), (3.0, 2.0))
 SPEED_M_S = 0.5

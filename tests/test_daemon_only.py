@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from guidance.cli import DAEMON_ONLY_SCRIPT  # the tools extra made unimportable
+from guidance.tools.ports import free_tcp_port
 
 
 def guidance(*args: str) -> subprocess.CompletedProcess[str]:
@@ -86,3 +87,30 @@ def test_help_is_wrapped_to_the_terminal_width(columns: int) -> None:
     )
     widest = max(len(line) for line in result.stdout.splitlines())
     assert columns - 20 < widest <= columns - 2, result.stdout
+
+
+def test_the_daemon_loads_zenoh_only_when_its_telemetry_session_opens() -> None:
+    # The service starts with a waiting publisher and opens it after its first setpoint;
+    # with telemetry off zenoh is never loaded (BENCHMARKS.md, section 4).
+    probe = (
+        "import sys, logging\n"
+        "import guidance.commands.run, guidance.service.service\n"
+        "from guidance.telemetry.config import TelemetryConfig\n"
+        "from guidance.telemetry.publisher import Telemetry\n"
+        "print('zenoh' in sys.modules, end=' ')\n"
+        "config = TelemetryConfig(listen=('tcp/127.0.0.1:' + sys.argv[1],))\n"
+        "telemetry = Telemetry.waiting(config, logging.getLogger('probe'))\n"
+        "print('zenoh' in sys.modules, end=' ')\n"
+        "telemetry.connect()\n"
+        "print('zenoh' in sys.modules, telemetry.active)\n"
+        "telemetry.close()\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", probe, str(free_tcp_port())],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["False", "False", "True", "True"]

@@ -19,7 +19,7 @@ from notify_flight import flying_service
 from unit_sandbox import sandboxed, unit_settings
 
 from guidance.cli import build_parser
-from guidance.telemetry.publisher import message_key
+from guidance.telemetry.keys import message_key
 from guidance.telemetry.session import close_session, open_session, undeclare
 from guidance.tools.ports import free_tcp_port
 

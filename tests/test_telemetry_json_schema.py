@@ -34,7 +34,7 @@ from test_telemetry_schema import (
 from test_telemetry_service import record_demo_flight
 
 from guidance.telemetry import json_schema, schema
-from guidance.telemetry.publisher import message_key
+from guidance.telemetry.keys import message_key
 from guidance.telemetry.recording import read_recording
 
 ROOT = Path(__file__).resolve().parent.parent

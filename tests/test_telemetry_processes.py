@@ -22,7 +22,8 @@ from telemetry_support import (
     wait_for,
 )
 
-from guidance.telemetry.publisher import Telemetry, TelemetryConfig
+from guidance.telemetry.config import TelemetryConfig
+from guidance.telemetry.publisher import Telemetry
 from guidance.telemetry.recording import read_recording
 from guidance.telemetry.subscriber import ALIVE, GONE
 from guidance.tools.ports import free_tcp_port

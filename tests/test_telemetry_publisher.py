@@ -1,7 +1,7 @@
 """The telemetry publisher with real zenoh sessions on loopback: what subscribers receive,
 rate limiting, setpoint batches, latest-message replies, liveliness, payloads JSON cannot carry,
-and a zenoh that cannot
-start (the publisher goes quiet, says why once, and never raises)."""
+a publisher that waits for its session (keeps its messages, sends them when it opens), and a
+zenoh that cannot start (the publisher goes quiet, says why once, and never raises)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import contextlib
 import logging
 import math
 import socket
+import time
 from collections.abc import AsyncIterator, Callable
 
 import pytest
@@ -20,7 +21,9 @@ from telemetry_support import endpoint, session
 from guidance.config.tables import read_telemetry
 from guidance.config.toml_reader import ConfigError, Section
 from guidance.telemetry import schema as telemetry_schema
-from guidance.telemetry.publisher import SampleThrottle, Telemetry, TelemetryConfig, message_key
+from guidance.telemetry.config import TelemetryConfig
+from guidance.telemetry.keys import message_key
+from guidance.telemetry.publisher import MAX_WAITING, SampleThrottle, Telemetry
 from guidance.telemetry.session import session_config
 from guidance.telemetry.subscriber import ALIVE, GONE, TelemetrySample, TelemetrySubscription
 from guidance.tools.ports import free_tcp_port
@@ -229,6 +232,80 @@ async def test_the_batch_goes_out_with_each_state_sample_ahead_of_it(
         second = await next_matching(subscription, lambda s: s.kind in ("setpoint", "state"))
     assert (first.kind, second.kind) == ("setpoint", "state")
     assert [s["t_s"] for s in telemetry_schema.setpoints_in(first.message)] == [0.0]
+
+
+async def test_a_waiting_publisher_sends_what_it_kept_in_order_when_its_session_opens() -> None:
+    port = free_tcp_port()
+    with TelemetrySubscription.open(mode="peer", connect=(), listen=(endpoint(port),)) as shore:
+        # It connects to the listening subscriber: zenoh's open returns once the two sessions
+        # have exchanged their declarations, so nothing sent after it is lost.
+        telemetry = Telemetry.waiting(config(0, listen=(), connect=(endpoint(port),)), LOG)
+        with telemetry:
+            assert telemetry.is_waiting and not telemetry.active
+            before_s = time.time()
+            telemetry.event("state", "service started", state="waiting_for_autopilot")
+            telemetry.mission(MISSION)
+            telemetry.setpoint(SETPOINT)
+            telemetry.state(STATE, now_s=0.0)  # takes the setpoint batch with it
+            telemetry.event("state", "ready -> tracking", state="tracking", previous="ready")
+            assert telemetry.stats.published == {}
+            await asyncio.sleep(0.2)  # kept, stamped when made: not when sent
+            await telemetry.connect_in_background()
+            assert telemetry.active and not telemetry.is_waiting
+            assert telemetry.stats.published == {
+                "event": 2,
+                "mission": 1,
+                "setpoint": 1,
+                "state": 1,
+            }
+            received = []
+            while len(received) < 5:
+                sample = await next_matching(shore, lambda s: s.kind in telemetry_schema.KINDS)
+                assert sample.valid, sample.problems
+                received.append(sample)
+    # In order within each kind (zenoh sends state samples at a lower priority than the rest).
+    arrived = [(s.kind, s.message["seq"]) for s in received if s.message is not None]
+    assert [seq for kind, seq in arrived if kind == "event"] == [0, 1]
+    assert sorted(arrived) == [
+        ("event", 0),
+        ("event", 1),
+        ("mission", 0),
+        ("setpoint", 0),
+        ("state", 0),
+    ]
+    messages = {(s.kind, s.message["seq"]): s.message for s in received if s.message is not None}
+    assert messages["event", 0]["message"] == "service started"
+    assert messages["event", 1]["state"] == "tracking"
+    stamps = [m["stamp_unix_s"] for m in messages.values()]
+    assert all(isinstance(t, float) and before_s <= t < before_s + 0.2 for t in stamps)
+
+
+async def test_a_waiting_publisher_keeps_the_newest_and_counts_what_it_could_not_send(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    with _listening_socket() as busy, caplog.at_level(logging.DEBUG, logger=LOG.name):
+        telemetry = Telemetry.waiting(config(busy.getsockname()[1]), LOG)
+        for index in range(MAX_WAITING + 5):
+            telemetry.event("fault", f"fault {index}")
+        assert telemetry.stats.not_sent == 5  # the five oldest
+        await telemetry.connect_in_background()  # the port is in use: it cannot open
+        assert not telemetry.active and not telemetry.is_waiting
+        telemetry.event("fault", "after")  # off now: neither kept nor counted
+        telemetry.close()
+    assert telemetry.stats.not_sent == MAX_WAITING + 5
+    assert telemetry.stats.published == {}
+    errors = [r.getMessage() for r in caplog.records if r.levelno == logging.ERROR]
+    assert len(errors) == 1 and "zenoh cannot start" in errors[0]
+
+
+def test_a_waiting_publisher_closed_before_it_opens_counts_what_it_kept() -> None:
+    telemetry = Telemetry.waiting(config(free_tcp_port()), LOG)
+    telemetry.mission(MISSION)
+    telemetry.event("state", "service stopped", state="stopped")
+    telemetry.close()
+    assert (telemetry.stats.not_sent, telemetry.is_waiting, telemetry.active) == (2, False, False)
+    telemetry.connect()  # closed: it stays closed
+    assert not telemetry.active
 
 
 def test_a_payload_json_cannot_carry_is_dropped_counted_and_logged_once(

@@ -10,7 +10,8 @@ from pathlib import Path
 from telemetry_support import endpoint, finish, guidance, reaped, session, start_publisher, wait_for
 
 from guidance.telemetry import schema as telemetry_schema
-from guidance.telemetry.publisher import Telemetry, TelemetryConfig
+from guidance.telemetry.config import TelemetryConfig
+from guidance.telemetry.publisher import Telemetry
 from guidance.telemetry.recording import read_recording
 from guidance.telemetry.subscriber import ALIVE, GONE, TelemetrySample, TelemetrySubscription
 from guidance.tools.ports import free_tcp_port

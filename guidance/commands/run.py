@@ -61,7 +61,8 @@ async def serve(config: ServiceConfig, debug_hang: bool = False, debug_crash: bo
             hang.install(loop)
         if debug_crash:
             hang.install_crash(loop)
-    telemetry = Telemetry.open(config.telemetry, log) if config.telemetry.enabled else None
+    # Opened by the service after its first setpoint (guidance.service.reports).
+    telemetry = Telemetry.waiting(config.telemetry, log) if config.telemetry.enabled else None
     service = GuidanceService(config, telemetry=telemetry, hang=hang)
     stop = asyncio.Event()
 

@@ -23,7 +23,7 @@ from guidance.control.gains import PRESETS, Gains
 from guidance.control.limits import Limits
 from guidance.link import LinkUrlError, parse_link_url
 from guidance.link.signing import KeyFileError, read_key_file
-from guidance.telemetry.publisher import TelemetryConfig
+from guidance.telemetry.config import TelemetryConfig
 
 SERVICE_OPTIONS = replace(DEFAULT_OPTIONS, fully_actuated=True)
 """The service's default `[controller.extended]`: ArduSub's vectored frames (the BlueROV2

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from guidance.config.toml_reader import Section
 from guidance.control.depth import DepthSettings
-from guidance.telemetry.publisher import TelemetryConfig
-from guidance.telemetry.session import key_problem
+from guidance.telemetry.config import TelemetryConfig
+from guidance.telemetry.keys import key_problem
 
 
 def read_telemetry(section: Section) -> TelemetryConfig:

@@ -6,6 +6,8 @@ call does nothing); the payload builders are pure.
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import json
 import math
 import time
@@ -127,12 +129,28 @@ def mission_payload(mission: Mission, origin: GeoPoint, speed_m_s: float) -> dic
     }
 
 
+TELEMETRY_OPENS_AFTER_S = 1.0
+"""A waiting publisher's session opens once the service has sent its first setpoint, or this
+long after the service started if it has sent none by then (no autopilot yet)."""
+
+
 class Reporter:
     """The service's telemetry: events, state, setpoints and the mission, when a publisher
-    is given; nothing otherwise."""
+    is given; nothing otherwise. A publisher given waiting (`Telemetry.waiting`) is opened
+    by `open_telemetry`, after the first setpoint: zenoh's start never delays it."""
 
     def __init__(self, telemetry: Telemetry | None) -> None:
         self.telemetry = telemetry
+        self._setpoint_sent = asyncio.Event()
+
+    async def open_telemetry(self) -> None:
+        """Open a waiting publisher's session (in a worker thread) once the first setpoint
+        is out, or `TELEMETRY_OPENS_AFTER_S` after this is called if none is by then."""
+        if self.telemetry is None or not self.telemetry.is_waiting:
+            return
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._setpoint_sent.wait(), TELEMETRY_OPENS_AFTER_S)
+        await self.telemetry.connect_in_background()
 
     def event(self, kind: str, message: str, **fields: object) -> None:
         if self.telemetry is not None:
@@ -146,6 +164,7 @@ class Reporter:
     def setpoint(self, t_s: float | None, command: Command, type_mask: int, reason: str) -> None:
         if self.telemetry is not None:
             self.telemetry.setpoint(setpoint_payload(t_s, command, type_mask, reason))
+            self._setpoint_sent.set()
 
     def flush_setpoints(self) -> None:
         """Publish the batch of setpoints if it is due (the service's idle tick)."""
@@ -160,6 +179,9 @@ class Reporter:
         if self.telemetry is not None:
             self.telemetry.last_state(payload)
 
-    def close(self) -> None:
+    async def close(self) -> None:
+        """Send what is left and close the publisher; one still waiting opens first, so
+        the service's last words (its final state, its counters) go out too."""
         if self.telemetry is not None:
+            await self.telemetry.connect_in_background()
             self.telemetry.close()

@@ -164,6 +164,7 @@ class GuidanceService:
             asyncio.create_task(self.connection.heartbeat_task(), name="heartbeat"),
             asyncio.create_task(self.missions.run(), name="mission"),
             asyncio.create_task(self._watchdog_task(), name="watchdog"),
+            asyncio.create_task(self.reports.open_telemetry(), name="telemetry"),
         ]
         for task in self._tasks:
             task.add_done_callback(self._on_task_done)
@@ -208,7 +209,7 @@ class GuidanceService:
             }
         )
         self.connection.close()
-        self.reports.close()
+        await self.reports.close()
         self.notifier.close()
         level = logging.ERROR if self.crashed else logging.INFO
         log.log(

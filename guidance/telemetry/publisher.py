@@ -17,6 +17,14 @@ one error and returns a publisher whose methods do nothing (`active` is False). 
 never blocks: puts use `CongestionControl.DROP`, so a slow or stalled subscriber loses samples
 instead of stalling the control loop.
 
+A publisher can also start waiting (`Telemetry.waiting`): it builds, stamps and numbers its
+messages as they come and keeps them, in order (the last `MAX_WAITING`), until its session
+opens (`connect`, or `connect_in_background`, which opens it in a worker thread) and sends
+them then. The service starts so, and opens the session after its first setpoint: zenoh's
+import and start, and its first attempt at a connect endpoint (half a second for one that
+does not answer), never stand between the launch and the first command. The zenoh side
+(`guidance.telemetry.outlet`) is imported only when the session opens.
+
 Setpoints are batched: each one is stamped and kept, and the batch goes out as one `setpoint`
 message with each state sample (so zenoh carries both in one write, at `state_rate_hz`), at
 once when the reason changes (a fault, the end of a mission), and when the service stops.
@@ -28,49 +36,22 @@ kind (the counts are in `stats`).
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Self
-
-import zenoh
+from typing import TYPE_CHECKING, Self
 
 from guidance.telemetry import schema as telemetry_schema
-from guidance.telemetry.session import (
-    ZenohStartError,
-    close_session,
-    describe_error,
-    open_session,
-    undeclare,
-)
+from guidance.telemetry.config import TelemetryConfig
+from guidance.telemetry.keys import message_key
 
-_JSON = zenoh.Encoding.APPLICATION_JSON
-
-
-def base_key(prefix: str, vehicle: str) -> str:
-    """`<prefix>/<vehicle>/guidance`: the liveliness token, and the parent of message keys."""
-    return f"{prefix}/{vehicle}/guidance"
-
-
-def message_key(prefix: str, vehicle: str, kind: str) -> str:
-    """The key expression a message kind is published under."""
-    return f"{base_key(prefix, vehicle)}/{kind}"
-
-
-@dataclass(frozen=True)
-class TelemetryConfig:
-    """The `[telemetry]` table of the service configuration (defaults: loopback peer)."""
-
-    enabled: bool = True
-    mode: str = "peer"
-    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
-    connect: tuple[str, ...] = ()
-    prefix: str = "uuv"
-    vehicle: str = "sub1"
-    state_rate_hz: float = 10.0
+if TYPE_CHECKING:
+    from guidance.telemetry.outlet import Outlet
 
 
 def _nulls(spec: tuple[telemetry_schema.Field, ...]) -> dict[str, object]:
@@ -111,28 +92,34 @@ BATCH_AGE_PERIODS = 1.5
 state sample, once a period."""
 
 
+MAX_WAITING = 1000
+"""Messages a waiting publisher keeps at most (the oldest go first): 20 s of the service's
+state samples and setpoint batches at the default rate, with its events."""
+
+
 @dataclass
 class TelemetryStats:
-    """Counts per message kind: published, dropped as not encodable in JSON, failed puts."""
+    """Counts per message kind: published, dropped as not encodable in JSON, failed puts, and
+    messages never sent: dropped while waiting for the session (the oldest, beyond
+    `MAX_WAITING`), or kept for a session that did not open."""
 
     published: dict[str, int] = field(default_factory=dict)
     unencodable: dict[str, int] = field(default_factory=dict)
     failed: int = 0
+    not_sent: int = 0
 
 
 class Telemetry:
-    """Publishes the service's telemetry; see the module docstring. Use `Telemetry.open`."""
+    """Publishes the service's telemetry; see the module docstring. Use `Telemetry.open` or
+    `Telemetry.waiting`; built directly it is off (publishes nothing)."""
 
-    def __init__(
-        self,
-        config: TelemetryConfig,
-        logger: logging.Logger,
-        session: zenoh.Session | None = None,
-    ) -> None:
+    def __init__(self, config: TelemetryConfig, logger: logging.Logger) -> None:
         self.config = config
         self.logger = logger
         self.stats = TelemetryStats()
-        self._session = session
+        self._outlet: Outlet | None = None
+        self._waiting: deque[tuple[str, bytes]] | None = None
+        self._opening: asyncio.Task[None] | None = None
         self._state_throttle = SampleThrottle(config.state_rate_hz)
         self._batch_age_s = BATCH_AGE_PERIODS / config.state_rate_hz
         self._batch: list[dict[str, object]] = []
@@ -145,53 +132,70 @@ class Telemetry:
             kind: message_key(config.prefix, config.vehicle, kind)
             for kind in telemetry_schema.KINDS
         }
-        self._publishers: dict[str, zenoh.Publisher] = {}
-        self._token: zenoh.LivelinessToken | None = None
-        self._queryable: zenoh.Queryable[None] | None = None
         self._seq = dict.fromkeys(telemetry_schema.KINDS, 0)
-        self._latest: dict[str, bytes] = {}
+        self._latest: dict[str, bytes] = {}  # read by the outlet's queryable (a zenoh thread)
         self._warned: set[str] = set()
-        if session is not None:
-            self._declare(session)
+
+    @classmethod
+    def waiting(cls, config: TelemetryConfig, logger: logging.Logger) -> Telemetry:
+        """A publisher that keeps its messages until `connect` or `connect_in_background`
+        opens its session (off, if the configuration disables telemetry)."""
+        telemetry = cls(config, logger)
+        if config.enabled:
+            telemetry._waiting = deque(maxlen=MAX_WAITING)
+        else:
+            logger.info("telemetry disabled in the configuration")
+        return telemetry
 
     @classmethod
     def open(cls, config: TelemetryConfig, logger: logging.Logger) -> Telemetry:
-        """Start publishing. Never raises: on failure logs one error, returns an inactive one."""
-        if not config.enabled:
-            logger.info("telemetry disabled in the configuration")
-            return cls(config, logger)
-        try:
-            session = open_session(config.mode, config.listen, config.connect)
-        except ZenohStartError as exc:
-            logger.error("telemetry off, the service flies without it: zenoh cannot start: %s", exc)
-            return cls(config, logger)
-        try:
-            return cls(config, logger, session)
-        except zenoh.ZError as exc:
-            close_session(session)
-            logger.error(
-                "telemetry off, the service flies without it: cannot declare %s: %s",
-                base_key(config.prefix, config.vehicle),
-                describe_error(exc),
-            )
-            return cls(config, logger)
+        """Start publishing now. Never raises: on failure logs one error, returns an inactive
+        one."""
+        telemetry = cls.waiting(config, logger)
+        telemetry.connect()
+        return telemetry
 
-    def _declare(self, session: zenoh.Session) -> None:
-        for kind, key in self._keys.items():
-            self._publishers[kind] = session.declare_publisher(
-                key,
-                encoding=_JSON,
-                congestion_control=zenoh.CongestionControl.DROP,
-                priority=zenoh.Priority.DATA if kind == "state" else zenoh.Priority.DATA_HIGH,
-            )
-        base = base_key(self.config.prefix, self.config.vehicle)
-        self._queryable = session.declare_queryable(f"{base}/**", self._answer)
-        self._token = session.liveliness().declare_token(base)
+    def connect(self) -> None:
+        """Open the session now and send the messages kept meanwhile (a waiting publisher;
+        otherwise nothing). Never raises: on failure logs one error and stays off."""
+        if self._waiting is not None and self._opening is None:
+            self._attach(_open_outlet(self.config, self._latest))
+
+    async def connect_in_background(self) -> None:
+        """`connect`, with the session opened in a worker thread: the event loop, and the
+        control loop on it, go on meanwhile. A second call waits for the first's opening."""
+        if self._waiting is None:
+            return
+        if self._opening is None:
+            self._opening = asyncio.create_task(self._open_in_thread())
+        await asyncio.shield(self._opening)
+
+    async def _open_in_thread(self) -> None:
+        self._attach(await asyncio.to_thread(_open_outlet, self.config, self._latest))
+
+    def _attach(self, outlet: Outlet | str) -> None:
+        """Take the opened outlet (or why it could not open) and send what waited for it."""
+        waiting, self._waiting = self._waiting, None
+        if isinstance(outlet, str):
+            self.logger.error("telemetry off, the service flies without it: %s", outlet)
+            self.stats.not_sent += len(waiting or ())
+            return
+        if waiting is None:  # closed while it opened
+            outlet.close()
+            return
+        self._outlet = outlet
+        for kind, data in waiting:
+            self._put(kind, data)
 
     @property
     def active(self) -> bool:
         """True while a zenoh session is open and publishing."""
-        return self._session is not None
+        return self._outlet is not None
+
+    @property
+    def is_waiting(self) -> bool:
+        """True while the messages are kept for a session not opened yet."""
+        return self._waiting is not None
 
     @property
     def keys(self) -> dict[str, str]:
@@ -200,12 +204,7 @@ class Telemetry:
 
     def has_subscribers(self, kind: str) -> bool:
         """Whether any subscriber on the network matches the key of `kind`."""
-        publisher = self._publishers.get(kind)
-        if self._session is None or publisher is None:
-            return False
-        # zenoh's stub says bool; at run time it is a MatchingStatus (always truthy).
-        status: object = publisher.matching_status
-        return isinstance(status, zenoh.MatchingStatus) and status.matching
+        return self._outlet is not None and self._outlet.has_subscribers(kind)
 
     def state(self, payload: dict[str, object], now_s: float) -> None:
         """Publish a state sample, at most `state_rate_hz` per second of `now_s`."""
@@ -214,7 +213,7 @@ class Telemetry:
     def state_from(self, build: Callable[[], dict[str, object]], now_s: float) -> None:
         """As `state`, but the payload is built only when a sample is due: the control loop
         calls this on every pose and most calls publish nothing."""
-        if self._session is not None and self._state_throttle.due(now_s):
+        if self._taking and self._state_throttle.due(now_s):
             self.flush_setpoints()  # with the state: zenoh sends the two in one write
             self._publish("state", build())
 
@@ -228,7 +227,7 @@ class Telemetry:
         """Add a command sent to the autopilot to the batch (every one), stamped now; the
         batch goes out with the next state sample, at once when `reason` changes, and when
         it is `BATCH_AGE_PERIODS` state periods old (no state sample came meanwhile)."""
-        if self._session is None:
+        if not self._taking:
             return
         now_s = time.monotonic()
         batch = self._batch
@@ -258,8 +257,13 @@ class Telemetry:
         """Publish an event: `kind` a snake_case word, `message` one line for a human."""
         self._publish("event", {"kind": kind, "message": message, **fields})
 
+    @property
+    def _taking(self) -> bool:
+        """Whether messages are published or kept (the publisher is not off)."""
+        return self._outlet is not None or self._waiting is not None
+
     def _publish(self, kind: str, payload: dict[str, object]) -> None:
-        if self._session is None:
+        if not self._taking:
             return
         message = self._message(kind, payload)
         try:
@@ -272,14 +276,24 @@ class Telemetry:
                 "(further drops are counted in stats, not logged)",
             )
             return
-        try:
-            self._publishers[kind].put(data)
-        except zenoh.ZError as exc:
-            self.stats.failed += 1
-            self._warn_once("put", f"telemetry: publishing failed: {describe_error(exc)}")
-            return
         self._seq[kind] += 1
         self._latest[kind] = data
+        waiting = self._waiting
+        if waiting is None:
+            self._put(kind, data)
+            return
+        if len(waiting) == waiting.maxlen:
+            self.stats.not_sent += 1
+        waiting.append((kind, data))
+
+    def _put(self, kind: str, data: bytes) -> None:
+        if self._outlet is None:
+            return
+        problem = self._outlet.put(kind, data)
+        if problem is not None:
+            self.stats.failed += 1
+            self._warn_once("put", f"telemetry: publishing failed: {problem}")
+            return
         self._count(self.stats.published, kind)
 
     def _message(self, kind: str, payload: dict[str, object]) -> dict[str, object]:
@@ -293,16 +307,6 @@ class Telemetry:
         }
         return {**envelope, **self._nulls[kind], **payload, **envelope}
 
-    def _answer(self, query: zenoh.Query) -> None:
-        """Queryable callback (a zenoh thread): reply with the latest message of each kind."""
-        for kind, data in list(self._latest.items()):
-            key = self._keys[kind]
-            if query.key_expr.intersects(key):
-                try:
-                    query.reply(key, data, encoding=_JSON)
-                except zenoh.ZError:
-                    return
-
     @staticmethod
     def _count(counts: dict[str, int], kind: str) -> None:
         counts[kind] = counts.get(kind, 0) + 1
@@ -313,17 +317,32 @@ class Telemetry:
             self.logger.warning("%s", text)
 
     def close(self) -> None:
-        """Undeclare the liveliness token and close the session (idempotent)."""
-        if self._session is None:
+        """Undeclare the liveliness token and close the session (idempotent). A publisher
+        still waiting drops what it kept (counted in `stats.not_sent`)."""
+        if self._waiting is not None:
+            self.stats.not_sent += len(self._waiting)
+            self._waiting = None
+            return
+        if self._outlet is None:
             return
         self.flush_setpoints()
-        session, self._session = self._session, None
-        if self._token is not None:
-            undeclare(self._token)
-        close_session(session)
+        outlet, self._outlet = self._outlet, None
+        outlet.close()
 
     def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *_exc: object) -> None:
         self.close()
+
+
+def _open_outlet(config: TelemetryConfig, latest: dict[str, bytes]) -> Outlet | str:
+    """The opened outlet, or why it could not open."""
+    # Imported here so that zenoh loads when the session opens, not at the service's start.
+    from guidance.telemetry.outlet import Outlet  # noqa: PLC0415
+    from guidance.telemetry.session import ZenohStartError  # noqa: PLC0415
+
+    try:
+        return Outlet.open(config, telemetry_schema.KINDS, latest)
+    except ZenohStartError as exc:
+        return str(exc)

@@ -18,11 +18,10 @@ from collections.abc import Sequence
 
 import zenoh
 
-MODES = ("peer", "client", "router")
-_IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+from guidance.telemetry.keys import endpoint_problem
 
-# Characters that zenoh reserves in key expressions (wildcards, verbatim chunks, selectors).
-_RESERVED = re.compile(r"[*$#?]")
+MODES = ("peer", "client", "router")
+
 # ZError texts end with the Rust source location: " at /root/.cargo/.../lib.rs:183."
 _SOURCE_LOCATION = re.compile(r"\s+at /\S+\.rs:\d+\.?")
 
@@ -61,22 +60,6 @@ def session_config(mode: str, listen: Sequence[str], connect: Sequence[str]) -> 
     return config
 
 
-def endpoint_problem(endpoint: str) -> str | None:
-    """Why `endpoint` is malformed, or None. Checks the `PROTOCOL/HOST:PORT` shape of the IP
-    protocols; zenoh itself judges the rest when the session opens. (In peer mode zenoh
-    retries a connect endpoint it cannot parse forever, so this is checked first.)"""
-    protocol, _, rest = endpoint.partition("/")
-    if not rest:
-        return "expected PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447"
-    if protocol not in _IP_PROTOCOLS:
-        return None
-    address = rest.split("?", 1)[0].split("#", 1)[0]
-    host, _, port = address.rpartition(":")
-    if not host or not port.isdigit() or int(port) > 65535:
-        return f"expected {protocol}/HOST:PORT"
-    return None
-
-
 def open_session(mode: str, listen: Sequence[str], connect: Sequence[str]) -> zenoh.Session:
     """Open a session; a malformed endpoint, a port in use or an unreachable router (client
     mode) raises `ZenohStartError` naming the mode and endpoints."""
@@ -96,24 +79,6 @@ def open_session(mode: str, listen: Sequence[str], connect: Sequence[str]) -> ze
 def describe_error(exc: BaseException) -> str:
     """The text of a zenoh error with the Rust source locations removed."""
     return _SOURCE_LOCATION.sub("", str(exc)).strip()
-
-
-def key_problem(key: str, *, single_chunk: bool) -> str | None:
-    """Why `key` cannot be a literal key expression (or part of one), or None if it can.
-
-    `single_chunk` requires one chunk (no '/'), as for a vehicle name.
-    """
-    if not key:
-        return "must not be empty"
-    if _RESERVED.search(key):
-        return "must not contain '*', '$', '#' or '?'"
-    if single_chunk and "/" in key:
-        return "must not contain '/'"
-    if key.startswith("/") or key.endswith("/") or "//" in key:
-        return "must not start or end with '/' or contain '//'"
-    if any(c.isspace() for c in key):
-        return "must not contain white space"
-    return None
 
 
 # zenoh's stubs declare `close()` and `undeclare()` without a return type, which mypy --strict

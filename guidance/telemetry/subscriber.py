@@ -26,8 +26,8 @@ from typing import Self
 import zenoh
 
 from guidance.telemetry import schema as telemetry_schema
-from guidance.telemetry.publisher import base_key
-from guidance.telemetry.session import ZenohStartError, close_session, key_problem, open_session
+from guidance.telemetry.keys import base_key, key_problem
+from guidance.telemetry.session import ZenohStartError, close_session, open_session
 
 ALIVE = "alive"
 GONE = "gone"

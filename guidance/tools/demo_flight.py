@@ -170,7 +170,8 @@ async def run_demo(options: DemoOptions) -> DemoResult:
         items = mission_items_from_local(scenario.waypoints_m, scenario.origin)
         await gcs.upload_mission(items)
         print(f"ground station: uploaded {len(items) - 1} waypoints")
-        telemetry = Telemetry.open(config.telemetry, log) if config.telemetry.enabled else None
+        # As `guidance run`: the service opens it after its first setpoint.
+        telemetry = Telemetry.waiting(config.telemetry, log) if config.telemetry.enabled else None
         service = GuidanceService(config, telemetry=telemetry)
         stop = asyncio.Event()
         service_task = asyncio.create_task(service.run(stop))
