@@ -295,13 +295,19 @@ class FlownService:
     started_ns: int
 
 
-def service_toml(port: int, pose_rate_hz: float, telemetry_endpoint: str | None) -> str:
-    """The service's configuration: our autopilot, a pose rate, telemetry on or off."""
+def service_toml(
+    port: int, pose_rate_hz: float, telemetry_endpoint: str | None, connect: str | None = None
+) -> str:
+    """The service's configuration: our autopilot, a pose rate, telemetry on or off (and
+    connecting to `connect` too, if given)."""
     telemetry = (
         f'enabled = true\nlisten = ["{telemetry_endpoint}"]\n'
         if telemetry_endpoint
         else "enabled = false\n"
     )
+    if connect is not None:
+        telemetry += f'connect = ["{connect}"]\n'
+
     return (
         f'[autopilot]\nlink = "udpout:{LOOPBACK}:{port}"\npose_rate_hz = {pose_rate_hz}\n'
         f"[telemetry]\n{telemetry}"
@@ -319,6 +325,7 @@ async def flown_service(
     waypoints: list[tuple[float, float]] | None = None,
     daemon_only: bool = False,
     subscriber_first: bool = False,
+    router_down: bool = False,
 ) -> AsyncIterator[FlownService]:
     """`python -m guidance run` against a `BenchAutopilot` (flying `waypoints`, by default
     an 80-waypoint survey); with `telemetry`, the service publishes on a free loopback port
@@ -326,7 +333,8 @@ async def flown_service(
     `subscriber_first`, as a subscriber that is already running: it connects on zenoh's next
     retry, and its own start-up does not share the cores with the service's); with
     `daemon_only`, the packages of the tools extra cannot be imported, as on a daemon-only
-    install."""
+    install; with `router_down`, the service's telemetry also connects to a shore router that
+    is not there (a loopback port nobody listens on), as on a vehicle whose tether is down."""
     autopilot, port = await BenchAutopilot.listen(
         attitude_lead_s=attitude_lead_s, grid_origin_s=grid_origin_s, grid_phase_s=grid_phase_s,
         waypoints=waypoints,
@@ -336,7 +344,8 @@ async def flown_service(
     with tempfile.TemporaryDirectory(prefix="bench-service-") as tmp:
         endpoint = f"tcp/{LOOPBACK}:{free_port(socket.SOCK_STREAM)}" if telemetry else None
         config = Path(tmp) / "guidance.toml"
-        config.write_text(service_toml(port, pose_rate_hz, endpoint))
+        router = f"tcp/{LOOPBACK}:{free_port(socket.SOCK_STREAM)}" if router_down else None
+        config.write_text(service_toml(port, pose_rate_hz, endpoint, router))
         try:
             if endpoint is not None and subscriber_first:
                 sink = await Child.start(str(BENCH_DIR / "telemetry_sink.py"), endpoint)

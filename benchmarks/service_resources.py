@@ -10,10 +10,12 @@
   configuration, link), from the autopilot's first HEARTBEAT to the first setpoint (lock
   on, stream and origin requests, an 81-item mission download, first pose), and the two
   together; with the telemetry subscriber already running (as one on the vehicle or ashore
-  is), and launched beside the service (its own start-up then shares the two cores with the
-  service's). The package's bytecode is compiled first, as pip does when it installs (this
-  machine's PYTHONDONTWRITEBYTECODE=1 would otherwise have every launch compile the
-  sources), and the slowest imports of `guidance run` are listed (`python -X importtime`).
+  is), launched beside the service (its own start-up then shares the two cores with the
+  service's), and running with a shore router in the service's `connect` that is down (a
+  loopback port nobody listens on: zenoh tries it for half a second as its session opens).
+  The package's bytecode is compiled first, as pip does when it installs (this machine's
+  PYTHONDONTWRITEBYTECODE=1 would otherwise have every launch compile the sources), and the
+  slowest imports of `guidance run` are listed (`python -X importtime`).
 
     .venv/bin/python benchmarks/service_resources.py [--quick]
 """
@@ -122,11 +124,15 @@ def slowest_imports(count: int) -> list[tuple[float, str]]:
     return [(total, "(all imports)"), *top]
 
 
-async def start_up(subscriber_first: bool) -> tuple[float, float, float]:
+async def start_up(subscriber_first: bool, router_down: bool = False) -> tuple[float, float, float]:
     """Seconds: launch -> first datagram, autopilot heartbeat -> first setpoint, launch ->
-    first setpoint; the telemetry subscriber already running, or launched with the service."""
+    first setpoint; the telemetry subscriber already running, or launched with the service;
+    with `router_down`, the telemetry connecting to a shore router that is not there too."""
     async with flown_service(
-        pose_rate_hz=RATE_HZ, telemetry=True, subscriber_first=subscriber_first
+        pose_rate_hz=RATE_HZ,
+        telemetry=True,
+        subscriber_first=subscriber_first,
+        router_down=router_down,
     ) as flown:
         await tracking(flown)
         autopilot = flown.autopilot
@@ -167,11 +173,14 @@ async def main() -> None:
         )
     print(f"  (the subscriber process: {received.removeprefix('sink: ')} telemetry samples)")
     subprocess.run([sys.executable, "-m", "compileall", "-q", "guidance"], check=True, cwd=ROOT)
-    for subscriber_first, subscriber in ((True, "already running"), (False, "launched beside")):
-        times = [await start_up(subscriber_first) for _ in range(launches)]
+    for subscriber_first, router_down, subscriber in (
+        (True, False, "the subscriber already running"),
+        (False, False, "the subscriber launched beside"),
+        (True, True, "the subscriber running, a shore router to connect to down"),
+    ):
+        times = [await start_up(subscriber_first, router_down) for _ in range(launches)]
         print(
-            f"service start-up, {launches} launches, telemetry on, autopilot present, "
-            f"the subscriber {subscriber}:"
+            f"service start-up, {launches} launches, telemetry on, autopilot present, {subscriber}:"
         )
         for index, label in enumerate(
             (

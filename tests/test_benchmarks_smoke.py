@@ -92,8 +92,10 @@ def test_service_resources_reports_cpu_memory_and_start_up() -> None:
     assert match, output
     assert float(match[1]) > 10.0  # a Python process with pymavlink and zenoh loaded
     assert re.search(rf"daemon-only install +CPU +{NUMBER} % .* PSS +{NUMBER} MB", output)
-    # the subscriber already running, then launched beside the service
-    assert figures(output, "autopilot HEARTBEAT -> first setpoint") == [1, 1]
+    # the subscriber already running, launched beside the service, and running with a shore
+    # router down
+    assert figures(output, "autopilot HEARTBEAT -> first setpoint") == [1, 1, 1]
+    assert "a shore router to connect to down:" in output
     assert figures(output, "the floor: the standard library the daemon imports") == [1]
     imports = re.findall(rf"^ +({NUMBER}) ms  (\S+)", output.split("slowest imports")[1], re.M)
     assert len(imports) == 13 and imports[0][1] == "(all"  # the total, then the slowest 12
