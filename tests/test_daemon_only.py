@@ -13,14 +13,19 @@ from guidance.cli import DAEMON_ONLY_SCRIPT  # the tools extra made unimportable
 from guidance.tools.ports import free_tcp_port
 
 
-def guidance(*args: str) -> subprocess.CompletedProcess[str]:
+def python_c(script: str, *args: str) -> subprocess.CompletedProcess[str]:
+    """`python -c script args...` in a fresh interpreter, its output captured."""
     return subprocess.run(
-        [sys.executable, "-c", DAEMON_ONLY_SCRIPT, *args],
+        [sys.executable, "-c", script, *args],
         capture_output=True,
         text=True,
         timeout=60,
         check=False,
     )
+
+
+def guidance(*args: str) -> subprocess.CompletedProcess[str]:
+    return python_c(DAEMON_ONLY_SCRIPT, *args)
 
 
 def test_the_daemon_and_the_telemetry_commands_need_no_tools() -> None:
@@ -64,13 +69,7 @@ def test_the_daemon_imports_no_openssl_and_the_other_commands_still_can() -> Non
     # argparse would import shutil (and bz2, lzma) for the terminal's width: the command
     # line finds the width itself
     for command, expected in (("run", "no shutil no ssl no _hashlib"), ("watch", " ssl _hashlib")):
-        result = subprocess.run(
-            [sys.executable, "-c", probe, command, "--help"],
-            capture_output=True,
-            text=True,
-            timeout=60,
-            check=False,
-        )
+        result = python_c(probe, command, "--help")
         assert result.returncode == 0, result.stderr
         assert result.stdout.strip().endswith(expected), (command, result.stdout[-200:])
 
@@ -105,12 +104,6 @@ def test_the_daemon_loads_zenoh_only_when_its_telemetry_session_opens() -> None:
         "print('zenoh' in sys.modules, telemetry.active)\n"
         "telemetry.close()\n"
     )
-    result = subprocess.run(
-        [sys.executable, "-c", probe, str(free_tcp_port())],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    result = python_c(probe, str(free_tcp_port()))
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["False", "False", "True", "True"]
