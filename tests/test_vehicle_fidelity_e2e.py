@@ -5,6 +5,12 @@ a real ArduSub SITL (4.7-dev, frame vectored; docs/vehicle.md), the poly-line's 
 command is a limit cycle of +-47 to +-51 deg/s at 1.2-1.8 Hz from the first leg to the end.
 The stub's identified vehicle shows it too; its ideal vehicle (eq 2 flown exactly) does not.
 Judged from the stub's own setpoint log.
+
+The stub flies at `FLIGHT_SPEEDUP`, not the rig's 4x: a loop delay is the more simulated
+seconds the faster the stub runs, and on a machine busy with other work (16 processes
+spinning on 2 cores) 4x adds enough of it that the ideal vehicle's yaw loop (k2 / delta2 =
+25 1/s) starts a cycle of its own on the last leg (+-2 to +-6 deg/s at 3 Hz); at 2x it does
+not.
 """
 
 from __future__ import annotations
@@ -25,24 +31,32 @@ name = "bio"
 preset = "table1"
 """
 LEGS_S = (3.0, 17.0)  # after the first velocity setpoint: the legs, before the last waypoint
+FLIGHT_SPEEDUP = 2.0
+CROSSING_BAND_DEG_S = 5.0
+"""How far past its mean the command has to go to count as on the other side: the ideal
+vehicle's rate decays through its mean (-0.7 deg/s) after each corner, and without a band
+every wiggle of that slow pass is a crossing."""
 
 
 def yaw_rate_swing(records: list[dict[str, Any]]) -> tuple[float, float]:
     """Half the 2-98 % spread of the yaw-rate command over the legs (deg/s), and how often
-    it crosses its mean (Hz, two crossings a cycle)."""
+    it crosses its mean (Hz, two crossings a cycle; a crossing goes from
+    `CROSSING_BAND_DEG_S` above the mean to as far below it, or back)."""
     flown = [r for r in records if r["type_mask"] == VELOCITY_MASK]
     t0 = flown[0]["t_s"]
-    legs = [r for r in flown if LEGS_S[0] <= r["t_s"] - t0 <= LEGS_S[1]]
-    rates = sorted(math.degrees(r["yaw_rate"]) for r in legs)
-    swing = (rates[int(0.98 * len(rates))] - rates[int(0.02 * len(rates))]) / 2.0
+    rates = [math.degrees(r["yaw_rate"]) for r in flown if LEGS_S[0] <= r["t_s"] - t0 <= LEGS_S[1]]
+    spread = sorted(rates)
+    swing = (spread[int(0.98 * len(spread))] - spread[int(0.02 * len(spread))]) / 2.0
     mean = sum(rates) / len(rates)
-    signs = [math.degrees(r["yaw_rate"]) > mean for r in legs]
-    crossings = sum(1 for a, b in itertools.pairwise(signs) if a != b)
+    sides = [rate > mean for rate in rates if abs(rate - mean) > CROSSING_BAND_DEG_S]
+    crossings = sum(1 for a, b in itertools.pairwise(sides) if a != b)
     return swing, crossings / 2.0 / (LEGS_S[1] - LEGS_S[0])
 
 
 async def fly_polyline(tmp_path: Path, stub_args: list[str]) -> list[dict[str, Any]]:
-    async with flight(tmp_path, "polyline", PAPERS_CONTROLLER, stub_args) as f:
+    async with flight(
+        tmp_path, "polyline", PAPERS_CONTROLLER, stub_args, speedup=FLIGHT_SPEEDUP
+    ) as f:
         await f.service.wait_log("-> ready")
         await f.pilot.engage()
         await f.service.wait_log("ready -> tracking")

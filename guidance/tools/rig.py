@@ -1,10 +1,11 @@
 """The stub and the service as processes on loopback, and a pilot on the stub's
 ground-station port: for end-to-end tests, benchmarks and rehearsals.
 
-`flight(workdir)` starts the SITL stub (`python -m sitl`, a scenario, `SPEEDUP`) with a link
-for the service and one for the pilot, the service (`guidance run`) on its configuration
-(`service_config`), and a `StubPilot`; the `StubFlight` it yields reads the stub's own logs (the
-vehicle's track and the setpoints that reached it), the truth to judge the service by.
+`flight(workdir)` starts the SITL stub (`python -m sitl`, a scenario, `SPEEDUP` unless told)
+with a link for the service and one for the pilot, the service (`guidance run`) on its
+configuration (`service_config`), and a `StubPilot`; the `StubFlight` it yields reads the stub's
+own logs (the vehicle's track and the setpoints that reached it), the truth to judge the
+service by.
 """
 
 from __future__ import annotations
@@ -262,17 +263,18 @@ async def flight(
     service_toml: str = "",
     stub_args: Sequence[str] = (),
     service_args: Sequence[str] = (),
+    speedup: float = SPEEDUP,
 ) -> AsyncIterator[StubFlight]:
-    """The stub with `scenario`, the service on it (`guidance run` with `service_args`
-    after its configuration), a pilot on the stub's GCS port; logs and configuration in
-    `workdir`."""
+    """The stub with `scenario` at `speedup`, the service on it (`guidance run` with
+    `service_args` after its configuration), a pilot on the stub's GCS port; logs and
+    configuration in `workdir`."""
     companion, gcs = free_udp_port(), free_udp_port()
     track_log, setpoint_log = workdir / "track.jsonl", workdir / "setpoints.jsonl"
     stub_argv = [
         "--scenario",
         scenario,
         "--speedup",
-        str(SPEEDUP),
+        str(speedup),
         "--link",
         f"udpin:127.0.0.1:{companion}",
         "--link",
