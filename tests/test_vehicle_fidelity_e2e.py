@@ -7,10 +7,10 @@ The stub's identified vehicle shows it too; its ideal vehicle (eq 2 flown exactl
 Judged from the stub's own setpoint log.
 
 The stub flies at `FLIGHT_SPEEDUP`, not the rig's 4x: a loop delay is the more simulated
-seconds the faster the stub runs, and on a machine busy with other work (16 processes
+seconds the faster the stub runs, and on a machine busy with other work (10 processes
 spinning on 2 cores) 4x adds enough of it that the ideal vehicle's yaw loop (k2 / delta2 =
 25 1/s) starts a cycle of its own on the last leg (+-2 to +-6 deg/s at 3 Hz); at 2x it does
-not.
+not, with 16 such processes.
 """
 
 from __future__ import annotations
