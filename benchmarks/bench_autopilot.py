@@ -307,7 +307,6 @@ def service_toml(
     )
     if connect is not None:
         telemetry += f'connect = ["{connect}"]\n'
-
     return (
         f'[autopilot]\nlink = "udpout:{LOOPBACK}:{port}"\npose_rate_hz = {pose_rate_hz}\n'
         f"[telemetry]\n{telemetry}"

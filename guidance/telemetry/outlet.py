@@ -8,12 +8,12 @@ control loop goes on; the publisher imports this module only when it opens its s
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 
 import zenoh
 
 from guidance.telemetry.config import TelemetryConfig
-from guidance.telemetry.keys import base_key, message_key
+from guidance.telemetry.keys import base_key
 from guidance.telemetry.session import (
     ZenohStartError,
     close_session,
@@ -32,12 +32,12 @@ class Outlet:
         self,
         session: zenoh.Session,
         config: TelemetryConfig,
-        kinds: Iterable[str],
+        keys: Mapping[str, str],
         latest: Mapping[str, bytes],
     ) -> None:
         self._session = session
         self._latest = latest
-        self._keys = {kind: message_key(config.prefix, config.vehicle, kind) for kind in kinds}
+        self._keys = keys
         self._publishers = {
             kind: session.declare_publisher(
                 key,
@@ -53,17 +53,17 @@ class Outlet:
 
     @classmethod
     def open(
-        cls, config: TelemetryConfig, kinds: Iterable[str], latest: Mapping[str, bytes]
+        cls, config: TelemetryConfig, keys: Mapping[str, str], latest: Mapping[str, bytes]
     ) -> Outlet:
-        """Open the session and declare everything; `ZenohStartError` says why it could not.
-        The queryable answers from `latest`, the publisher's own record of the last message
-        of each kind."""
+        """Open the session and declare a publisher on each of `keys` (message kind -> key
+        expression); `ZenohStartError` says why it could not. The queryable answers from
+        `latest`, the publisher's own record of the last message of each kind."""
         try:
             session = open_session(config.mode, config.listen, config.connect)
         except ZenohStartError as exc:
             raise ZenohStartError(f"zenoh cannot start: {exc}") from None
         try:
-            return cls(session, config, kinds, latest)
+            return cls(session, config, keys, latest)
         except zenoh.ZError as exc:
             close_session(session)
             base = base_key(config.prefix, config.vehicle)

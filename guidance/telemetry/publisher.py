@@ -159,7 +159,7 @@ class Telemetry:
         """Open the session now and send the messages kept meanwhile (a waiting publisher;
         otherwise nothing). Never raises: on failure logs one error and stays off."""
         if self._waiting is not None and self._opening is None:
-            self._attach(_open_outlet(self.config, self._latest))
+            self._attach(_open_outlet(self.config, self._keys, self._latest))
 
     async def connect_in_background(self) -> None:
         """`connect`, with the session opened in a worker thread: the event loop, and the
@@ -171,7 +171,8 @@ class Telemetry:
         await asyncio.shield(self._opening)
 
     async def _open_in_thread(self) -> None:
-        self._attach(await asyncio.to_thread(_open_outlet, self.config, self._latest))
+        opened = await asyncio.to_thread(_open_outlet, self.config, self._keys, self._latest)
+        self._attach(opened)
 
     def _attach(self, outlet: Outlet | str) -> None:
         """Take the opened outlet (or why it could not open) and send what waited for it."""
@@ -336,13 +337,15 @@ class Telemetry:
         self.close()
 
 
-def _open_outlet(config: TelemetryConfig, latest: dict[str, bytes]) -> Outlet | str:
+def _open_outlet(
+    config: TelemetryConfig, keys: dict[str, str], latest: dict[str, bytes]
+) -> Outlet | str:
     """The opened outlet, or why it could not open."""
     # Imported here so that zenoh loads when the session opens, not at the service's start.
     from guidance.telemetry.outlet import Outlet  # noqa: PLC0415
     from guidance.telemetry.session import ZenohStartError  # noqa: PLC0415
 
     try:
-        return Outlet.open(config, telemetry_schema.KINDS, latest)
+        return Outlet.open(config, keys, latest)
     except ZenohStartError as exc:
         return str(exc)
